@@ -123,6 +123,9 @@ def cluster_bootstrap(diff: ArrayLike, clusters: ArrayLike, rng: np.random.Gener
     with np.errstate(divide="ignore", invalid="ignore"):
         boot = s_d[idx].sum(axis=1) / s_b[idx].sum(axis=1)
     alpha = 1.0 - confidence
+    boot = boot[np.isfinite(boot)]  # a ratio over clusters whose denominators are all 0
+    if boot.size == 0:
+        return (math.nan, math.nan)
     lo, hi = np.quantile(boot, (alpha / 2.0, 1.0 - alpha / 2.0))
     inflate = math.sqrt(k / (k - 1))
     return (point + inflate * (float(lo) - point), point + inflate * (float(hi) - point))

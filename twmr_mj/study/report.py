@@ -1,0 +1,425 @@
+"""The study's report: Markdown, figures, the JSON summary and every run's metrics as CSV.
+
+Files written into the study folder by :func:`write_report`:
+
+* ``report.md``: design, failure rule, protocols; a verdict table per protocol (key metrics)
+  and the full table; a sentence per experiment on what holds of the thesis's numbers; the
+  Pareto and discretisation sections;
+* ``forest.png``: the relative paired differences (BFSMC - BSMC) / BSMC with their intervals,
+  one panel per key metric, both protocols;
+* ``pareto_<trajectory>.png``: steady-state IAE against the chattering index as the switching
+  gains are scaled, with and without pose noise;
+* ``study.json`` (the ``--json`` document) and ``runs.csv`` (one line per run).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from twmr_mj.study import experiments as exps
+from twmr_mj.study.core import (
+    CONTROL_PERIODS,
+    CONTROLLERS,
+    DT_PHYSICS,
+    KEY_METRICS,
+    METRICS,
+    PARETO_GAINS,
+    SATURATION_FRACTION,
+    SS_MAX_BOUND,
+    Row,
+    StudyResult,
+    failure,
+)
+from twmr_mj.study.stats import BETTER, NO_DIFFERENCE
+
+__all__ = ["json_safe", "write_report"]
+
+STYLE = {  # controller: line style, marker, colour (distinct in grey print too)
+    "bsmc": {"linestyle": "-", "marker": "o", "color": "#1f4e79", "label": "BSMC"},
+    "bfsmc": {"linestyle": "--", "marker": "^", "color": "#c55a11", "label": "BFSMC"},
+}
+PROTOCOL_STYLE = {"shared": {"marker": "o", "color": "black"},
+                  "thesis": {"marker": "s", "color": "0.55"}}
+PROTOCOL_LABEL = {"shared": "shared outer loop (inner loops compared)",
+                  "thesis": "thesis protocol (each its own tuned outer loop)"}
+
+
+def json_safe(value: Any) -> Any:
+    """Non-finite floats -> None, tuples -> lists (JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def _g(v: float, digits: int = 4) -> str:
+    return "-" if not math.isfinite(v) else f"{v:.{digits}g}"
+
+
+def _pct(v: float) -> str:
+    return "-" if not math.isfinite(v) else f"{100 * v:+.1f}"
+
+
+def _ci(ci: Sequence[float]) -> str:
+    return "-" if not all(math.isfinite(c) for c in ci) else f"[{ci[0]:.3g}, {ci[1]:.3g}]"
+
+
+def _verdict_cell(v: str) -> str:
+    return f"**{v}**" if v in BETTER.values() else v
+
+
+def _table(rows: Sequence[Row], metrics: Sequence[str]) -> list[str]:
+    out = ["| experiment | metric | BSMC mean | BFSMC mean | mean diff | CI (cluster "
+           "bootstrap) | CI (t, offsets) | rel. diff % | n | verdict | failures BSMC / BFSMC |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r.metric not in metrics:
+            continue
+        s = r.stats
+        unit = METRICS[r.metric][0]
+        out.append(f"| {r.experiment} | {r.metric} [{unit}] | {_g(s.mean_bsmc)} | "
+                   f"{_g(s.mean_bfsmc)} | {_g(s.mean_diff, 3)} | {_ci(s.ci)} | {_ci(s.ci_t)} | "
+                   f"{_pct(s.rel_diff)} | {s.n} | {_verdict_cell(s.verdict)} | "
+                   f"{s.failures_bsmc}/{s.n_draws} / {s.failures_bfsmc}/{s.n_draws} |")
+    return out
+
+
+def _row(result: StudyResult, protocol: str, experiment: str, metric: str) -> Row | None:
+    for r in result.rows:
+        if (r.protocol, r.experiment, r.metric) == (protocol, experiment, metric):
+            return r
+    return None
+
+
+def _mean_metric(result: StudyResult, protocol: str, experiment: str, controller: str,
+                 metric: str) -> float:
+    vals = [o.metrics.get(metric, math.nan) for t, o in zip(result.plan.tasks, result.outcomes,
+                                                            strict=True)
+            if t.tag[:4] == ("main", protocol, experiment, controller)]
+    vals = [v for v in vals if math.isfinite(v)]
+    return sum(vals) / len(vals) if vals else math.nan
+
+
+def what_holds(result: StudyResult, protocol: str, experiment: str) -> str:
+    """One sentence on the thesis's claim for this experiment against the study's interval."""
+    from twmr_mj.reproduce import THESIS, improvement
+
+    e = exps.EXPERIMENTS[experiment]
+    r = _row(result, protocol, experiment, "iae")
+    if r is None:
+        return ""
+    s = r.stats
+    ours = (f"here BFSMC - BSMC = {_pct(s.rel_diff)} % of BSMC's IAE "
+            f"(CI {_pct(s.rel_ci[0])} to {_pct(s.rel_ci[1])} %, n = {s.n}): {s.verdict}")
+    if e.thesis and e.thesis in THESIS:
+        th = THESIS[e.thesis]
+        imp = improvement(th["bsmc"][1], th["bfsmc"][1])
+        claim = f"The thesis ({e.where}) has BFSMC's IAE {imp:.0f} % below BSMC's"
+    else:
+        claim = f"The thesis ({e.where}) shows BFSMC ahead in figures only"
+    if s.verdict == BETTER["bfsmc"]:
+        holds = "the direction holds"
+        if e.thesis and e.thesis in THESIS and -100 * s.rel_diff < 0.5 * imp:
+            holds += ", the size does not (less than half the thesis's)"
+    elif s.verdict == BETTER["bsmc"]:
+        holds = "it is reversed"
+    elif s.verdict == NO_DIFFERENCE:
+        holds = "it does not hold (no difference the interval can resolve)"
+    else:
+        holds = "it cannot be judged (failures)"
+    text = f"{claim}; {ours}; {holds}."
+    nominal = result.plan.config.experiments
+    traj = e.scenario.split("_")[0]
+    if experiment != traj and traj in nominal:
+        parts = []
+        for c in CONTROLLERS:
+            d = _mean_metric(result, protocol, experiment, c, "iae")
+            n0 = _mean_metric(result, protocol, traj, c, "iae")
+            if math.isfinite(d) and math.isfinite(n0) and n0:
+                parts.append(f"{c.upper()} {_g(n0, 3)} -> {_g(d, 3)} m s ({_pct(d / n0 - 1)} %)")
+        if parts:
+            text += f" Against the nominal {traj} (same draws), mean IAE: " + ", ".join(parts)
+            text += "."
+    if experiment == "circle_noise_raw" and "circle_noise_ekf" in nominal:
+        raw = _mean_metric(result, protocol, "circle_noise_raw", "bsmc", "iae")
+        ekf = _mean_metric(result, protocol, "circle_noise_ekf", "bsmc", "iae")
+        if math.isfinite(raw) and math.isfinite(ekf) and raw:
+            text += (f" The thesis's EKF claim (figures 5.35-5.36): BSMC's mean IAE is "
+                     f"{_g(ekf, 3)} m s on the EKF estimate against {_g(raw, 3)} m s on the raw "
+                     f"measurement ({_pct(ekf / raw - 1)} %).")
+    return text
+
+
+# ---- figures --------------------------------------------------------------------------------
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"font.size": 10, "axes.grid": True, "grid.alpha": 0.3,
+                         "legend.fontsize": 9})
+    return plt
+
+
+def forest_plot(result: StudyResult, path: Path) -> Path | None:
+    """Relative paired differences with their intervals, one panel per key metric."""
+    metrics = [m for m in KEY_METRICS if m in result.metrics]
+    if not metrics:
+        return None
+    plt = _plt()
+    names = list(result.config.experiments)
+    protocols = list(result.config.protocols)
+    ncols = min(3, len(metrics))
+    nrows = -(-len(metrics) // ncols)
+    fig, grid = plt.subplots(nrows, ncols, figsize=(4.2 * ncols + 1.8,
+                                                    (0.36 * len(names) + 1.3) * nrows + 0.6),
+                             sharey=True, squeeze=False)
+    axes = [a for row in grid for a in row]
+    for ax in axes[len(metrics):]:
+        ax.set_visible(False)
+    for ax, metric in zip(axes[:len(metrics)], metrics, strict=True):
+        for k, protocol in enumerate(protocols):
+            st = PROTOCOL_STYLE[protocol]
+            shift = (k - (len(protocols) - 1) / 2) * 0.25
+            for i, name in enumerate(names):
+                r = _row(result, protocol, name, metric)
+                if r is None:
+                    continue
+                s = r.stats
+                y = i + shift
+                if not math.isfinite(s.rel_diff) or s.verdict not in (
+                        *BETTER.values(), NO_DIFFERENCE):
+                    ax.text(0, y, s.verdict, fontsize=7, ha="center", va="center",
+                            color="crimson")
+                    continue
+                lo, hi = (100 * v for v in s.rel_ci)
+                filled = s.verdict != NO_DIFFERENCE
+                ax.plot([lo, hi], [y, y], color=st["color"], lw=1.3, solid_capstyle="butt")
+                ax.plot([lo, lo, hi, hi], [y - 0.08, y + 0.08, y - 0.08, y + 0.08], "|",
+                        color=st["color"], ms=5)
+                ax.plot(100 * s.rel_diff, y, st["marker"], color=st["color"], ms=5.5,
+                        mfc=st["color"] if filled else "white",
+                        label=PROTOCOL_LABEL[protocol] if i == 0 else None)
+        ax.axvline(0, color="k", lw=0.8)
+        ax.set_xlabel(f"(BFSMC - BSMC) / BSMC [%]\n{metric} [{METRICS[metric][0]}]")
+        ax.set_title(METRICS[metric][1], fontsize=9)
+        lo_x, hi_x = ax.get_xlim()
+        span = max(hi_x - lo_x, 10.0)
+        ax.set_xlim(min(lo_x, -0.08 * span), max(hi_x, 0.08 * span))
+    for row in grid:
+        row[0].set_yticks(range(len(names)), names)
+    axes[0].set_ylim(len(names) - 0.5, -0.5)
+    handles, labels = axes[0].get_legend_handles_labels()
+    conf = f"{100 * result.config.confidence:g}"
+    fig.suptitle(f"Paired differences, {conf} % cluster-bootstrap intervals (left of 0: BFSMC "
+                 "better; open marker: interval contains 0)", fontsize=10)
+    if handles:
+        fig.legend(handles, labels, loc="lower center", ncol=len(handles), frameon=False)
+    fig.tight_layout(rect=(0, 0.06 if handles else 0, 1, 0.95))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None:
+    """Steady-state IAE against chattering as the switching gains are scaled."""
+    pts = [p for p in result.pareto if p.experiment == experiment]
+    if not pts:
+        return None
+    plt = _plt()
+    ss_key = "ss_iae" if "ss_iae" in result.metrics else "iae"
+    ch_key = "ss_chattering" if "ss_chattering" in result.metrics else "chattering"
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    for c in CONTROLLERS:
+        st = STYLE[c]
+        for noisy in (True, False):
+            row = sorted((p for p in pts if p.controller == c and p.noisy == noisy),
+                         key=lambda p: p.factor)
+            row = [p for p in row if math.isfinite(p.ss_iae) and math.isfinite(p.chattering)]
+            if not row:
+                continue
+            gains = " and ".join(PARETO_GAINS[c])
+            ax.plot([p.chattering for p in row], [p.ss_iae for p in row],
+                    linestyle=st["linestyle"], marker=st["marker"], color=st["color"],
+                    mfc=st["color"] if noisy else "white", ms=6, lw=1.4 if noisy else 1.0,
+                    alpha=1.0 if noisy else 0.8,
+                    label=f"{st['label']} ({gains} scaled), "
+                          f"{'pose noise' if noisy else 'no pose noise'}")
+            for p in row:
+                ax.annotate(f"x{p.factor:g}", (p.chattering, p.ss_iae), fontsize=7,
+                            xytext=(4, 3), textcoords="offset points", color=st["color"])
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(f"chattering index {ch_key} [N m/s]")
+    ax.set_ylabel(f"steady-state IAE {ss_key} [m s]")
+    n = max(p.n for p in pts)
+    ax.set_title(f"{experiment}: switching gains scaled (x1 = tuned), mean over {n} draws",
+                 fontsize=10)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# ---- the report -----------------------------------------------------------------------------
+def _dt_section(result: StudyResult) -> list[str]:
+    if not result.dt_rows:
+        return []
+    shown = [m for m in (*KEY_METRICS, "itae", "ise", "ss_rms", "settle_time_2cm")
+             if m in result.metrics]
+    md = ["## Discretisation (issue 10 item 7)", "",
+          f"The nominal experiments at control periods "
+          f"{', '.join(f'{1000 * h:g}' for h in CONTROL_PERIODS)} ms, physics step fixed at "
+          f"{1000 * DT_PHYSICS:g} ms (control_dt an integer multiple 4, 2, 1 of it), so only the "
+          "control period changes; shared outer loop; mean over "
+          f"{len(result.plan.dt_draws)} draws (zero offset first). *Converged*: the change "
+          "from 1 to 0.5 ms is below 2 %. *Order* p = log2(|m(2) - m(1)| / |m(1) - m(0.5)|): "
+          "p near 1 is an O(dt) floor (halving the period halves the change).", "",
+          "| experiment | controller | metric | 2 ms | 1 ms | 0.5 ms | change 1 -> 0.5 ms % "
+          "| order p | converged | scales like |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for d in result.dt_rows:
+        if d.metric not in shown:
+            continue
+        md.append(f"| {d.experiment} | {d.controller.upper()} | {d.metric} | "
+                  + " | ".join(_g(v) for v in d.values)
+                  + f" | {_pct(d.change_fine)} | {_g(d.order, 2)} | "
+                  f"{'yes' if d.converged else '**no**'} | {d.scaling} |")
+    conv: dict[str, list[bool]] = {}
+    odt: dict[str, int] = {}
+    for d in result.dt_rows:
+        conv.setdefault(d.metric, []).append(d.converged)
+        odt[d.metric] = odt.get(d.metric, 0) + (d.scaling == "O(dt)")
+    ok = [m for m, v in conv.items() if all(v)]
+    not_ok = [m for m, v in conv.items() if not all(v)]
+    floor = [m for m, k in odt.items() if k > len(conv[m]) / 2]
+    md += ["", f"Converged in every experiment and controller: {', '.join(ok) or 'none'}. "
+           f"Not converged somewhere: {', '.join(not_ok) or 'none'}. "
+           f"Scaling like O(dt) in most rows (an O(dt) floor, the left-rectangle quadrature and "
+           f"the zero-order hold): {', '.join(floor) or 'none'}.", ""]
+    return md
+
+
+def report_text(result: StudyResult, figures: dict[str, str], command: str = "") -> str:
+    """The Markdown report."""
+    cfg = result.config
+    design = result.plan.design
+    conf = f"{100 * cfg.confidence:g} %"
+    md = ["# BSMC vs BFSMC: the comparison study (issue 10)", "",
+          f"Generated by `{command or 'twmr-mj study'}`"
+          + (" (**quick mode: short runs, a smoke test, not a result**)" if cfg.quick else "")
+          + ".", "",
+          "## Design", "",
+          f"- Draws: the zero offset plus a Latin hypercube of {design.n_offsets - 1} initial "
+          "offsets (x, y in [-0.15, 0.15] m, theta in [-0.3, 0.3] rad), each with "
+          f"{design.n_seeds} noise seeds: {len(design.draws())} draws per experiment, all from "
+          f"one generator seeded with `--seed {cfg.seed}`. Both controllers run on the same "
+          "draws.",
+          f"- Statistic: the paired difference d = BFSMC - BSMC per draw; mean with a {conf} "
+          "cluster-bootstrap interval (offsets resampled with all their seeds, "
+          f"{cfg.n_boot} resamples, widened by sqrt(K/(K-1))) and the t-interval of the "
+          "per-offset means beside it. Every metric is lower-is-better: an interval below 0 "
+          "says BFSMC better, above 0 BSMC better, containing 0 no difference.",
+          f"- Failure (not a rank): a run that stopped early, was saturated more than "
+          f"{100 * SATURATION_FRACTION:g} % of its duration, or whose peak error over the "
+          f"second half exceeds {100 * SS_MAX_BOUND:g} cm. Pairs with a failed run are left "
+          "out of the interval and counted; a controller failing in more than half the draws "
+          "is not ranked (\"<controller> fails (k/n)\", \"both fail\").",
+          "- Settle times that never came count as the run's duration (censored); a reach IAE "
+          "that never ended is the whole run's IAE.",
+          f"- Runs: {len(result.outcomes)} in {result.elapsed:.0f} s "
+          f"({result.runs_per_second():.1f} runs/s) on {result.runner or 'the given runner'}.",
+          ""]
+    md += ["## Protocols", ""]
+    for protocol in cfg.protocols:
+        srcs = result.plan.outer_sources.get(protocol, {})
+        md.append(f"- **{protocol}**: {PROTOCOL_LABEL[protocol]}. Outer-loop gains from: "
+                  + "; ".join(f"{k}: {v}" for k, v in srcs.items()) + ".")
+    md.append("")
+    key = [m for m in KEY_METRICS if m in result.metrics]
+    for protocol in cfg.protocols:
+        rows = [r for r in result.rows if r.protocol == protocol]
+        md += [f"## Verdicts: {PROTOCOL_LABEL[protocol]}", "",
+               "Reaching phase, steady state and chattering (mean paired difference BFSMC - "
+               f"BSMC with its {conf} interval).", "", *_table(rows, key), ""]
+        md += ["### What holds of the thesis", ""]
+        md += [f"- **{name}**: {what_holds(result, protocol, name)}" for name in cfg.experiments]
+        md += [""]
+        fails = []
+        for name in cfg.experiments:
+            f = result.failures(protocol, name)
+            if any(f.values()):
+                fails.append(f"- {name}: " + "; ".join(
+                    f"{c.upper()} " + ", ".join(f"{k} {v}" for k, v in f[c].items())
+                    for c in CONTROLLERS if f[c]))
+        if fails:
+            md += ["Failed runs by reason:", "", *fails, ""]
+    if "forest" in figures:
+        md += ["## Forest plot", "", f"![forest]({figures['forest']})", ""]
+    pareto = [k for k in figures if k.startswith("pareto_")]
+    if pareto:
+        md += ["## Pareto: steady-state IAE against chattering (issue 10 item 6)", "",
+               "Each controller's switching gains scaled together (BSMC: k_v, k_w; BFSMC: "
+               "k_u_v, k_u_w; x1 is the tuned point), shared outer loop, with the scenario's "
+               "pose noise (filled markers) and without (open markers); mean over "
+               f"{len(result.plan.pareto_draws)} draws with noise (one seed each without). A "
+               "point down and to the left of the other controller's front is better in both.",
+               ""]
+        md += [f"![{k}]({figures[k]})" for k in pareto] + [""]
+    md += _dt_section(result)
+    md += ["## Every comparison", "", *(line for protocol in cfg.protocols for line in (
+        f"### {PROTOCOL_LABEL[protocol]}", "",
+        *_table([r for r in result.rows if r.protocol == protocol], result.metrics), ""))]
+    md += ["Metrics: " + "; ".join(f"`{m}` {METRICS[m][1]} [{METRICS[m][0]}]"
+                                   for m in result.metrics) + ".", ""]
+    return "\n".join(md)
+
+
+def write_runs_csv(result: StudyResult, path: Path) -> Path:
+    """One line per run: its tag, draw, completion, failure and every metric."""
+    keys = sorted({k for o in result.outcomes for k in o.metrics})
+    draws = result.plan.design.draws()
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["part", "tag", "draw", "offset_x", "offset_y", "offset_theta", "seed",
+                    "completed", "failure", *keys])
+        for t, o in zip(result.plan.tasks, result.outcomes, strict=True):
+            d = draws[t.tag[-1]]
+            w.writerow([t.tag[0], "/".join(str(x) for x in t.tag[1:-1]), d.index, *d.offset,
+                        d.seed, o.completed, failure(o), *(o.metrics.get(k, "") for k in keys)])
+    return path
+
+
+def write_report(result: StudyResult, out: Path, command: str = "") -> list[Path]:
+    """Write the report, figures, JSON and CSV into ``out`` (created); returns the paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    figures: dict[str, str] = {}
+    p = forest_plot(result, out / "forest.png")
+    if p:
+        figures["forest"] = p.name
+        written.append(p)
+    for name in dict.fromkeys(pt.experiment for pt in result.pareto):
+        p = pareto_plot(result, name, out / f"pareto_{name}.png")
+        if p:
+            figures[f"pareto_{name}"] = p.name
+            written.append(p)
+    md = out / "report.md"
+    tmp = out / "report.md.tmp"
+    tmp.write_text(report_text(result, figures, command), encoding="utf-8")
+    tmp.replace(md)
+    js = out / "study.json"
+    js.write_text(json.dumps(json_safe({**result.summary(), "design_draws":
+                                        result.plan.design.as_dict()}), indent=2,
+                             allow_nan=False), encoding="utf-8")
+    written += [md, js, write_runs_csv(result, out / "runs.csv")]
+    return written
