@@ -104,3 +104,52 @@ def test_unphysical_experiments_are_refused_at_load(tmp_path: Path, text: str, k
         scenario.load(str(path))
     message = str(info.value)
     assert str(path) in message and key in message and "\n" not in message
+
+
+def test_eq_5_5_slip_moves_the_chassis_by_f_dt() -> None:
+    """The kinematic slip adds f dt per control step inside its window: against the same run
+    without slip (true pose fed back, no noise in the way) x is identical before the window
+    and 0.1 s into it differs by f x 0.1 s (to 5 %: the wheels' reaction in 0.1 s is small)."""
+    slip = ["disturbances.slip.vx=-0.05", "disturbances.slip.vx_start=1",
+            "disturbances.slip.vx_end=1.2"]
+    base = [*SHORT, "duration=1.4", "estimator=truth"]
+    a = loop.run(scenario.load("circle", base), trace_every=0.001).trace
+    b = loop.run(scenario.load("circle", [*base, *slip]), trace_every=0.001).trace
+    assert np.array_equal(a["x"][a["t"] <= 1.0], b["x"][b["t"] <= 1.0])
+    k = int(np.argmin(np.abs(a["t"] - 1.1)))
+    # 101 steps with t in [1.0, 1.1) moved it; the wheels' reaction in 0.1 s is small
+    assert b["x"][k] - a["x"][k] == pytest.approx(-0.05 * 0.1, rel=0.05)
+    assert not any(b["y"] != b["y"])  # finite
+
+
+@pytest.mark.parametrize(("name", "floor"), [("square_slip", 0.3), ("square_shove", 0.3)])
+def test_eq_5_5_experiments_measurably_move_the_error(name: str, floor: float) -> None:
+    """Both forms of eq 5.5 raise the square's IAE by at least 30 % over the nominal run
+    (the first round's 0.1 N push moved it by 1e-5 %)."""
+    nominal = loop.run(scenario.load("square", ["controller=bsmc"])).metrics["iae"]
+    disturbed = loop.run(scenario.load(name, ["controller=bsmc"]))
+    assert disturbed.metrics["iae"] > (1 + floor) * nominal
+    assert disturbed.counts["mujoco_warnings"] == 0
+
+
+def test_shove_makes_the_wheels_slip_sideways() -> None:
+    """100 N for 0.2 s exceeds the 78 N the two wheels can hold sideways: the chassis skids
+    (side-slip speed of decimetres per second, against ~1e-7 m/s while rolling)."""
+    sc = scenario.load("square_shove", ["controller=bsmc", "duration=11"])
+    tr = loop.run(sc, trace_every=0.001).trace
+    t, th = tr["t"], tr["theta"]
+    vx, vy = np.gradient(tr["x"], t), np.gradient(tr["y"], t)
+    lateral = -np.sin(th) * vx + np.cos(th) * vy
+    assert np.abs(lateral[(t > 9.0) & (t < 9.9)]).max() < 1e-4
+    assert np.abs(lateral[(t > 9.9) & (t < 10.6)]).max() > 0.2
+
+
+def test_gated_ekf_reacquires_after_the_slip() -> None:
+    """Without re-acquisition the gate locks the EKF out after the slip (most measurements
+    rejected for the rest of the run); with the default it restarts and the rejections stay
+    a few per cent."""
+    lit = loop.run(scenario.load("square_slip", ["controller=bsmc", "ekf.reacquire_after=0"]))
+    rec = loop.run(scenario.load("square_slip", ["controller=bsmc"]))
+    assert lit.counts["ekf_rejected"] > 1000 and lit.counts["ekf_reacquired"] == 0
+    assert rec.counts["ekf_reacquired"] >= 1 and rec.counts["ekf_rejected"] < 300
+    assert rec.metrics["ss_iae"] < 0.5 * lit.metrics["ss_iae"]

@@ -276,3 +276,40 @@ def test_p0_is_validated() -> None:
         EKF(*SIG, P0=[[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     with pytest.raises(ValueError, match="x0"):
         EKF(*SIG, x0=(0.0, 0.0))
+
+
+# ---- re-acquisition after track loss ---------------------------------------------------------
+def test_reacquire_restarts_from_the_measurement_after_n_consecutive_rejections() -> None:
+    """A jump of 0.3 m (a shove the odometry did not see): with reacquire_after = 4 the first
+    three measurements are rejected, the fourth restarts the filter at z with P = R; without
+    it every measurement is rejected for ever."""
+    z = (1.3, 0.2, 0.1)
+    lit = EKF(*SIG, x0=(1.0, 0.2, 0.1))
+    rec = EKF(*SIG, x0=(1.0, 0.2, 0.1), reacquire_after=4)
+    for i in range(4):
+        for f in (lit, rec):
+            f.predict(0.0, 0.0, 0.01)
+        assert lit.update(*z) is False
+        assert rec.update(*z) is (i == 3)
+    assert lit.n_rejected == 4 and lit.state == pytest.approx((1.0, 0.2, 0.1))
+    assert rec.n_reacquired == 1 and rec.n_rejected == 4 and rec.n_updates == 0
+    assert rec.state == z
+    assert np.array_equal(rec.covariance, np.diag(np.square(SIG[2:])))
+    # back on track: the next measurement is gated normally again and fused
+    rec.predict(0.0, 0.0, 0.01)
+    assert rec.update(1.3005, 0.2, 0.1) is True
+
+
+def test_reacquire_counts_only_consecutive_rejections() -> None:
+    """Isolated outliers (rejected) between good measurements never add up to a restart."""
+    ekf = EKF(*SIG, x0=(0.0, 0.0, 0.0), reacquire_after=2)
+    for _ in range(20):
+        ekf.predict(0.0, 0.0, 0.01)
+        assert ekf.update(5.0, 5.0, 0.0) is False  # an outlier
+        ekf.predict(0.0, 0.0, 0.01)
+        assert ekf.update(0.0, 0.0, 0.0) is True
+    assert ekf.n_reacquired == 0 and ekf.n_rejected == 20
+    with pytest.raises(ValueError, match="reacquire_after"):
+        EKF(*SIG, reacquire_after=-1)
+    with pytest.raises(ValueError, match="reacquire_after"):
+        EKF(*SIG, reacquire_after=2.5)  # type: ignore[arg-type]

@@ -51,7 +51,8 @@ def _run(
 
 def test_keys_exactly() -> None:
     keys = ("itae", "iae", "ise", "mse", "heading_iae", "max_error", "effort", "chattering",
-            "saturation_time", "duration")
+            "saturation_time", "duration", "settle_time_2cm", "settle_time_1cm", "reach_iae",
+            "overshoot", "ss_iae", "ss_rms", "ss_max", "ss_chattering")
     assert tuple(_run(lambda t: 0.1).keys()) == keys == METRIC_KEYS
 
 
@@ -209,3 +210,99 @@ def test_empty_and_non_finite() -> None:
 def test_invalid_dt(dt: object) -> None:
     with pytest.raises(ValueError, match="dt"):
         MetricsAccumulator(dt)  # type: ignore[arg-type]
+
+
+# ---- reaching phase and steady state ------------------------------------------------------
+def _feed(e: Callable[[float], float], n: int = N, dt: float = DT,
+          steady_from: float | None = T / 2,
+          tau: Callable[[int], float] = lambda k: 0.0) -> dict[str, float]:
+    """n steps with a pure x error e(t) (the reference at the origin), torque tau(k) on the
+    right wheel."""
+    acc = MetricsAccumulator(dt, steady_from=steady_from)
+    for k in range(n):
+        t = k * dt
+        acc.update(t, e(t), 0.0, 0.0, 0.0, 0.0, 0.0, tau(k), 0.0, False)
+    return acc.result()
+
+
+def test_settle_times_of_an_exponential_decay() -> None:
+    """e = c exp(-t/tau): it enters the band b for good at t_b = tau ln(c/b); the rule's
+    sample grid finds the first sample at or after it, so 0 <= found - t_b < dt. The IAE up
+    to the 2 cm settle time is c tau (1 - exp(-t_2/tau)) within the left rule's dt c bound."""
+    c, tau = 0.1, 0.3
+    r = _feed(lambda t: c * math.exp(-t / tau))
+    for key, band in (("settle_time_2cm", 0.02), ("settle_time_1cm", 0.01)):
+        exact = tau * math.log(c / band)
+        assert 0.0 <= r[key] - exact < DT, key
+    t2 = r["settle_time_2cm"]
+    assert r["reach_iae"] == pytest.approx(c * tau * (1 - math.exp(-t2 / tau)), abs=c * DT)
+    assert r["settle_time_1cm"] > r["settle_time_2cm"]
+    # monotone decay: after it first enters the band the peak is the entry value itself
+    assert 0.019 < r["overshoot"] <= 0.02
+
+
+def test_overshoot_is_the_peak_after_first_entry() -> None:
+    """Down to 5 mm by t = 0.5 s, then a bump of 3 cm at t = 1 s, back to 5 mm: overshoot =
+    3 cm, and the 2 cm settle time is after the bump, not the first entry."""
+    def e(t: float) -> float:
+        if t < 0.5:
+            return 0.1 - (0.1 - 0.005) * t / 0.5
+        return 0.005 + 0.025 * math.exp(-((t - 1.0) / 0.05) ** 2)
+    r = _feed(e)
+    assert r["overshoot"] == pytest.approx(0.03, abs=1e-6)
+    # the bump leaves the 2 cm band until 1 + 0.05 sqrt(ln(25/15))
+    exit_t = 1.0 + 0.05 * math.sqrt(math.log(0.025 / 0.015))
+    assert 0.0 <= r["settle_time_2cm"] - exit_t < DT
+    assert r["max_error"] == pytest.approx(0.1)
+
+
+def test_never_settled_and_never_left() -> None:
+    r = _feed(lambda t: 0.05)
+    assert math.isnan(r["settle_time_2cm"]) and math.isnan(r["settle_time_1cm"])
+    assert math.isnan(r["reach_iae"]) and math.isnan(r["overshoot"])
+    r = _feed(lambda t: 0.004)
+    assert r["settle_time_2cm"] == 0.0 and r["settle_time_1cm"] == 0.0
+    assert r["reach_iae"] == 0.0
+    assert r["overshoot"] == pytest.approx(0.004)
+    # inside the 2 cm band, outside the 1 cm band, to the end
+    r = _feed(lambda t: 0.015)
+    assert r["settle_time_2cm"] == 0.0 and math.isnan(r["settle_time_1cm"])
+
+
+def test_steady_state_window_against_closed_forms() -> None:
+    """e = a + b sin(2 pi f t) on [T/2, T) with whole periods: int = a T/2, RMS =
+    sqrt(a^2 + b^2/2), max = a + b; a large transient before T/2 changes none of them."""
+    a, b, f = 0.003, 0.001, 5.0  # 5 periods in the 1 s window
+
+    def e(t: float) -> float:
+        return 0.5 if t < T / 2 else a + b * math.sin(2 * math.pi * f * t)
+    r = _feed(e)
+    assert r["ss_iae"] == pytest.approx(a * T / 2, rel=1e-9)
+    assert r["ss_rms"] == pytest.approx(math.sqrt(a * a + b * b / 2), rel=1e-9)
+    assert r["ss_max"] == pytest.approx(a + b, rel=1e-4)
+    assert r["iae"] > 100 * r["ss_iae"]
+
+
+def test_steady_state_chattering_counts_only_the_window() -> None:
+    """A square wave of amplitude A, flipping every sample, only in the second half: the
+    whole-run index is half the steady one (the first half adds nothing but time), and the
+    window's index is 2 A per step over dt."""
+    amp = 0.2
+
+    def tau(k: int) -> float:
+        return amp * (1 if k % 2 else -1) if k >= N // 2 else 0.0
+    r = _feed(lambda t: 0.0, tau=tau)
+    assert r["ss_chattering"] == pytest.approx(2 * amp * (N // 2 - 1) / (N // 2 * DT))
+    # the jump from 0 into the wave at the window's start is not counted in the window
+    assert r["chattering"] == pytest.approx((2 * amp * (N // 2 - 1) + amp) / T)
+
+
+def test_steady_state_absent() -> None:
+    r = _feed(lambda t: 0.01, steady_from=None)
+    assert all(math.isnan(r[k]) for k in ("ss_iae", "ss_rms", "ss_max", "ss_chattering"))
+    r = _feed(lambda t: 0.01, n=100, steady_from=1.0)  # stopped before the window
+    assert math.isnan(r["ss_iae"]) and math.isnan(r["ss_rms"])
+    with pytest.raises(ValueError, match="steady_from"):
+        MetricsAccumulator(DT, steady_from=-1.0)
+    with pytest.raises(ValueError, match="steady_from"):
+        MetricsAccumulator(DT, steady_from=math.nan)

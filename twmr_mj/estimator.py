@@ -38,8 +38,13 @@ Update (H = I)::
 The Joseph form keeps P symmetric positive definite under round-off; P is stored as its six
 distinct entries, so it is symmetric by construction. An optional Mahalanobis gate rejects a
 measurement whose NIS = nu^T S^-1 nu exceeds a chi-square (3 dof) threshold (default 16.27,
-p = 0.001). Note that a gated filter that has lost track rejects every later measurement;
-the counters make that visible.
+p = 0.001). A gated filter that has lost track (a real slip or shove moves the robot, the
+odometry does not see it, and the innovation grows past the gate) rejects every later
+measurement and never recovers: measured on the square with eq 5.5's 2 cm slip, 1,917 of
+3,000 measurements rejected and the robot 2-3 cm off the path for the rest of the run. The
+re-acquisition rule (``reacquire_after`` = n) is the usual track-loss remedy: after n
+consecutive rejections the filter restarts from the measurement, x = z, P = R (counted in
+``n_reacquired``). n = 0 (or None) keeps the literal gate.
 
 Timing: call :meth:`predict` every control step and :meth:`update` whenever a pose
 measurement arrives (any rate, with dropouts); the filter does not know the rate. The
@@ -122,11 +127,15 @@ class EKF:
         P0: initial covariance, 3x3 symmetric positive definite; default
             diag(sigma_x^2, sigma_y^2, sigma_theta^2) (one measurement's worth).
         gate: NIS threshold of the Mahalanobis gate, or None for no gate (> 0).
+        reacquire_after: restart from the measurement after this many consecutive gate
+            rejections (an int >= 1), or None / 0 for never.
 
     Attributes:
         n_predict: number of :meth:`predict` calls.
         n_updates: number of accepted measurements.
-        n_rejected: number of measurements rejected by the gate.
+        n_rejected: number of measurements rejected by the gate (the ones that triggered a
+            restart included).
+        n_reacquired: number of restarts from a measurement after consecutive rejections.
         nis: NIS of the last :meth:`update` call, accepted or rejected (nan before any).
 
     Raises:
@@ -134,9 +143,9 @@ class EKF:
     """
 
     __slots__ = (
-        "_n_po", "_p00", "_p01", "_p02", "_p11", "_p12", "_p22", "_pending", "_qth",
-        "_qx", "_qy", "_r0", "_r1", "_r2", "_th", "_var_v", "_var_w", "_x", "_y",
-        "gate", "n_predict", "n_rejected", "n_updates", "nis",
+        "_n_consec", "_n_po", "_p00", "_p01", "_p02", "_p11", "_p12", "_p22", "_pending", "_qth",
+        "_qx", "_qy", "_r0", "_r1", "_r2", "_reacquire", "_th", "_var_v", "_var_w", "_x", "_y",
+        "gate", "n_predict", "n_reacquired", "n_rejected", "n_updates", "nis",
     )
 
     def __init__(
@@ -148,6 +157,7 @@ class EKF:
         x0: Vector = (0.0, 0.0, 0.0),
         P0: Sequence[Sequence[float]] | NDArray[np.float64] | None = None,
         gate: float | None = CHI2_3DOF_P001,
+        reacquire_after: int | None = None,
     ) -> None:
         self._var_v = _check("sigma_v", sigma_v, allow_zero=True) ** 2
         self._var_w = _check("sigma_w", sigma_w, allow_zero=True) ** 2
@@ -158,6 +168,12 @@ class EKF:
         self._qy = _check("q_y", q_y, allow_zero=True)
         self._qth = _check("q_theta", q_theta, allow_zero=True)
         self.gate = None if gate is None else _check("gate", gate, allow_zero=False)
+        if reacquire_after is not None and (isinstance(reacquire_after, bool) or not
+                                            isinstance(reacquire_after, int)
+                                            or reacquire_after < 0):
+            raise ValueError(f"EKF reacquire_after = {reacquire_after!r}: expected an integer "
+                             ">= 0 or None")
+        self._reacquire = reacquire_after or 0
         self.reset(x0, P0)
 
     # ---- state ---------------------------------------------------------------------------
@@ -195,6 +211,8 @@ class EKF:
         self.n_predict = 0
         self.n_updates = 0
         self.n_rejected = 0
+        self.n_reacquired = 0
+        self._n_consec = 0
         self._n_po = 0
         self._pending = False
         self.nis = math.nan
@@ -309,7 +327,17 @@ class EKF:
         gate = self.gate
         if gate is not None and not nis <= gate:  # also rejects a nan NIS
             self.n_rejected += 1
+            self._n_consec += 1
+            if self._reacquire and self._n_consec >= self._reacquire and math.isfinite(nis):
+                # track lost: restart from the measurement (x = z, P = R)
+                self._x, self._y, self._th = z_x, z_y, _wrap_angle(z_th)
+                self._p00, self._p11, self._p22 = r0, r1, r2
+                self._p01 = self._p02 = self._p12 = 0.0
+                self._n_consec = 0
+                self.n_reacquired += 1
+                return True
             return False
+        self._n_consec = 0
         # K = P S^-1 (3x3, not symmetric).
         k00 = p00 * i00 + p01 * i01 + p02 * i02
         k01 = p00 * i01 + p01 * i11 + p02 * i12

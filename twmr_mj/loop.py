@@ -6,6 +6,7 @@ One control step (every ``control_dt``; time is the integer step count k, t = k 
       -> EKF predict (odometry v, w) [+ update when a pose arrives]
       -> backstepping (eq 4.18) on the estimate / measurement / true pose
       -> inner loop (BSMC | BFSMC | PI) -> wheel torques
+      -> disturbances (eq 5.4 wheel torque, chassis force, eq 5.5 kinematic slip)
       -> actuator: voltage = Ra tau / (N kt) + kb N phi_dot (eq 3.46 inverted, nominal
          parameters), clipped to the supply; or, in the ideal-torque plant, torque straight to
          the wheel joints, clipped to the traction limit -> mj_step x n_substeps -> metrics
@@ -275,8 +276,9 @@ def run(sc: Scenario, *, trace_every: float | None = None,
     sig = sc.pose_noise_std
     ekf = EKF(sc.ekf["sigma_v"], sc.ekf["sigma_w"], max(sig[0], 1e-6), max(sig[1], 1e-6),
               max(sig[2], 1e-6), x0=plant.pose(),
-              gate=sc.ekf["gate"] if sc.ekf["gate"] > 0 else None)
-    metrics = MetricsAccumulator(sc.control_dt)
+              gate=sc.ekf["gate"] if sc.ekf["gate"] > 0 else None,
+              reacquire_after=int(sc.ekf.get("reacquire_after", 0)))
+    metrics = MetricsAccumulator(sc.control_dt, steady_from=sc.duration / 2)
 
     torque_mode = sc.plant == "torque"
     if torque_mode:  # ideal torques: switch the motors off, drive the joints directly
@@ -288,6 +290,8 @@ def run(sc: Scenario, *, trace_every: float | None = None,
     has_torque_dist = bool(td_step or td_amp)
     fx, fx_start, fx_end, fy, fy_start, fy_end = sc.force_disturbance
     has_force = bool(fx or fy)
+    slip_vx, slip_x0, slip_x1, slip_vy, slip_y0, slip_y1 = sc.slip_disturbance
+    has_slip = bool(slip_vx or slip_vy)
     xfrc = data.xfrc_applied[plant.chassis_id]
     qp_wheel_r, qp_wheel_l = plant._wheel_qpos
     qp_root = plant._root_qpos
@@ -464,6 +468,11 @@ def run(sc: Scenario, *, trace_every: float | None = None,
                 reason = (f"tracking error {hypot(x_r - x, y_r - y):.3f} m passed the bound "
                           f"limits.max_error = {max_error} m")
                 break
+            if has_slip:  # eq 5.5 as a kinematic slip: the chassis moves by f dt on top
+                if slip_vx and slip_x0 <= t <= slip_x1:
+                    qpos[qp_root] += slip_vx * dt
+                if slip_vy and slip_y0 <= t <= slip_y1:
+                    qpos[qp_root + 1] += slip_vy * dt
             physics_step()
             if progress is not None and k % progress_stride == 0:
                 progress(k / n_steps)
@@ -489,7 +498,8 @@ def run(sc: Scenario, *, trace_every: float | None = None,
                 "measurements": counts_meas, "mujoco_warnings": plant.warning_count(),
                 "saturated_steps_right": sat_right, "saturated_steps_left": sat_left,
                 "dropped_measurements": n_dropped, "outliers_injected": n_outliers,
-                "ekf_predict_only": ekf.n_predict_only},
+                "ekf_predict_only": ekf.n_predict_only,
+                "ekf_reacquired": ekf.n_reacquired},
         trace=trace.columns() if trace is not None else {},
         completed=not reason, stop_reason=reason)
     for sink in sinks:

@@ -52,7 +52,7 @@ EXPERIMENTS = (
     Experiment("stair", "Stair, nominal", "figures 5.13-5.16"),
     Experiment("infinity_disturbed", "Infinity with eq 5.4 disturbance and m, I change",
                "Table 5.3, figure 5.42"),
-    Experiment("square_position_disturbance", "Square with eq 5.5 position disturbance",
+    Experiment("square_slip", "Square with eq 5.5 position disturbance (kinematic slip)",
                "figures 5.43-5.44"),
     Experiment("circle_friction", "Circle with wheel friction 0.1 / 0.09 N m",
                "Table 5.4, figure 5.45"),

@@ -22,7 +22,9 @@ Keys (units in brackets; defaults in ``DEFAULTS``)::
     [gains.bfsmc] beta_v, beta_w, k_s_v, k_sdot_v, k_u_v, k_s_w, k_sdot_w, k_u_w   eq 4.42
     [gains.pi] kp_v, ki_v, kp_w, ki_w        the conventional PI velocity loop
     [sensors] pose_rate [Hz], pose_noise_std [m, m, rad], encoder_noise_std [rad/s]
-    [ekf] sigma_v [m/s], sigma_w [rad/s], gate (NIS threshold, 0 = no gate)
+    [ekf] sigma_v [m/s], sigma_w [rad/s], gate (NIS threshold, 0 = no gate),
+          reacquire_after (restart from the measurement after this many consecutive gate
+          rejections, 0 = never; see twmr_mj.estimator)
     [limits] max_error [m]                  the run stops when the tracking error passes it
     [gains_file] bsmc, bfsmc, pi            a gains TOML per controller (``twmr-mj tune``
                                             writes them), relative to the scenario file; its
@@ -35,7 +37,14 @@ Keys (units in brackets; defaults in ``DEFAULTS``)::
                                             eq 5.4 on both wheels: step for t < step_until,
                                             sine_amplitude sin(sine_omega t) after
     [disturbances.force] fx, fy [N], fx_start, fx_end, fy_start, fy_end [s]
-                                            eq 5.5 as a world-frame force on the chassis
+                                            a world-frame force on the chassis (a push; large
+                                            and short it is a shove that makes wheels slip)
+    [disturbances.slip] vx, vy [m/s], vx_start, vx_end, vy_start, vy_end [s]
+                                            eq 5.5 as the thesis writes it: a velocity added
+                                            to the kinematics (x_dot = v cos(theta) + f_x):
+                                            the chassis position moves by (vx dt, vy dt) each
+                                            control step in the window, on top of what the
+                                            wheels do (a kinematic slip)
     [plant_change] m [kg], I [kg m^2], ...  RobotParams fields changed in the MuJoCo plant
                                             only; the controllers keep the nominal values
     [friction] right, left [N m]            Coulomb friction torque on each wheel (5.4.4.3)
@@ -97,12 +106,14 @@ DEFAULTS: dict[str, Any] = {
     },
     "sensors": {"pose_rate": 100.0, "pose_noise_std": [0.002, 0.002, 0.002],
                 "encoder_noise_std": 0.0, "noise_power": 0.0, "noise_sample_time": 0.001},
-    "ekf": {"sigma_v": 0.01, "sigma_w": 0.02, "gate": 16.27},
+    "ekf": {"sigma_v": 0.01, "sigma_w": 0.02, "gate": 16.27, "reacquire_after": 20},
     "limits": {"max_error": 2.0},
     "disturbances": {
         "torque": {"step": 0.0, "step_until": 0.0, "sine_amplitude": 0.0, "sine_omega": 0.0},
         "force": {"fx": 0.0, "fx_start": 0.0, "fx_end": 0.0,
                   "fy": 0.0, "fy_start": 0.0, "fy_end": 0.0},
+        "slip": {"vx": 0.0, "vx_start": 0.0, "vx_end": 0.0,
+                 "vy": 0.0, "vy_start": 0.0, "vy_end": 0.0},
     },
     "plant_change": {},
     "friction": {"right": 0.0, "left": 0.0},
@@ -154,7 +165,8 @@ SCHEMA: dict[str, Any] = {
     "sensors": {"pose_rate": _POSITIVE, "pose_noise_std": "vec3>=0",
                 "encoder_noise_std": _NONNEG, "noise_power": _NONNEG,
                 "noise_sample_time": _POSITIVE},
-    "ekf": {"sigma_v": _NONNEG, "sigma_w": _NONNEG, "gate": _NONNEG},
+    "ekf": {"sigma_v": _NONNEG, "sigma_w": _NONNEG, "gate": _NONNEG,
+            "reacquire_after": (int, _nonneg, "an integer >= 0 (0 = never)")},
     "limits": {"max_error": _POSITIVE},
     "gains_file": {c: (str, None, "a path to a gains TOML, relative to the scenario")
                    for c in CONTROLLERS},
@@ -163,6 +175,8 @@ SCHEMA: dict[str, Any] = {
                    "sine_amplitude": _ANY_NUMBER, "sine_omega": _NONNEG},
         "force": {"fx": _ANY_NUMBER, "fx_start": _NONNEG, "fx_end": _NONNEG,
                   "fy": _ANY_NUMBER, "fy_start": _NONNEG, "fy_end": _NONNEG},
+        "slip": {"vx": _ANY_NUMBER, "vx_start": _NONNEG, "vx_end": _NONNEG,
+                 "vy": _ANY_NUMBER, "vy_start": _NONNEG, "vy_end": _NONNEG},
     },
     "plant_change": {k: _POSITIVE for k in ("m", "I", "d", "R", "L", "b_m", "Ra", "kt", "kb",
                                             "wheel_mass", "supply_voltage")},
@@ -201,6 +215,7 @@ class Scenario:
     max_error: float
     torque_disturbance: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     force_disturbance: tuple[float, float, float, float, float, float] = (0.0,) * 6
+    slip_disturbance: tuple[float, float, float, float, float, float] = (0.0,) * 6
     plant_change: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     friction: tuple[float, float] = (0.0, 0.0)
     faults: Mapping[str, float] = field(default_factory=lambda: MappingProxyType(
@@ -234,6 +249,7 @@ class Scenario:
                                    self.torque_disturbance, strict=True)),
                 "force": dict(zip(("fx", "fx_start", "fx_end", "fy", "fy_start", "fy_end"),
                                   self.force_disturbance, strict=True)),
+                "slip": dict(zip(SLIP_KEYS, self.slip_disturbance, strict=True)),
             },
             "plant_change": dict(self.plant_change),
             "friction": {"right": self.friction[0], "left": self.friction[1]},
@@ -242,6 +258,7 @@ class Scenario:
 
 
 _REPLACED = ("trajectory_params",)
+SLIP_KEYS = ("vx", "vx_start", "vx_end", "vy", "vy_start", "vy_end")
 
 
 def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
@@ -397,11 +414,14 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         raise ScenarioError(f"{where}: key 'sensors.pose_rate' = {data['sensors']['pose_rate']}:"
                             f" expected <= 1/control_dt = {1 / timing['control_dt']:g} Hz")
     force = data["disturbances"]["force"]
-    for axis in ("x", "y"):
-        if force[f"f{axis}_end"] < force[f"f{axis}_start"]:
-            raise ScenarioError(f"{where}: key 'disturbances.force.f{axis}_end' = "
-                                f"{force[f'f{axis}_end']}: expected >= f{axis}_start = "
-                                f"{force[f'f{axis}_start']} (a negative duration)")
+    slip = data["disturbances"]["slip"]
+    for table, name, prefix in ((force, "force", "f"), (slip, "slip", "v")):
+        for axis in ("x", "y"):
+            start, end = table[f"{prefix}{axis}_start"], table[f"{prefix}{axis}_end"]
+            if end < start:
+                raise ScenarioError(f"{where}: key 'disturbances.{name}.{prefix}{axis}_end' = "
+                                    f"{end}: expected >= {prefix}{axis}_start = {start} "
+                                    "(a negative duration)")
     faults = data["faults"]
     if faults["dropout_end"] < faults["dropout_start"]:
         raise ScenarioError(f"{where}: key 'faults.dropout_end' = {faults['dropout_end']}: "
@@ -430,12 +450,14 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         pose_rate=float(data["sensors"]["pose_rate"]),
         pose_noise_std=(noise_std[0], noise_std[1], noise_std[2]),
         encoder_noise_std=float(data["sensors"]["encoder_noise_std"]),
-        ekf=MappingProxyType({k: float(v) for k, v in data["ekf"].items()}),
+        ekf=MappingProxyType({k: int(v) if k == "reacquire_after" else float(v)
+                              for k, v in data["ekf"].items()}),
         max_error=float(data["limits"]["max_error"]),
         torque_disturbance=(float(torque["step"]), float(torque["step_until"]),
                             float(torque["sine_amplitude"]), float(torque["sine_omega"])),
         force_disturbance=tuple(float(force[k]) for k in  # type: ignore[arg-type]
                                 ("fx", "fx_start", "fx_end", "fy", "fy_start", "fy_end")),
+        slip_disturbance=tuple(float(slip[k]) for k in SLIP_KEYS),  # type: ignore[arg-type]
         plant_change=MappingProxyType({k: float(v) for k, v in data["plant_change"].items()}),
         friction=(float(data["friction"]["right"]), float(data["friction"]["left"])),
         faults=MappingProxyType({k: float(v) for k, v in data["faults"].items()}),
