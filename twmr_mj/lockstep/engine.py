@@ -1,0 +1,658 @@
+"""The lockstep loop: N scenario runs on one ``mujoco.batch.Batch``, mirroring ``loop.run``.
+
+One control step for all simulations at once (the scalar ``loop.run`` step, same order)::
+
+    pose from qpos (atan2 of the quaternion) -> non-finite check -> encoders (+ noise)
+      -> odometry (v, w) -> pose measurement (noise, dropouts, outliers) -> EKF predict
+      [+ update] -> backstepping (eq 4.18) -> inner loop per controller slice (BSMC eq 4.31,
+      BFSMC eq 4.42, PI) -> disturbances (eq 5.4 torque, chassis force) -> actuator (voltage
+      eq 3.46 inverted and clipped, or ideal torque clipped to the traction limit) -> metrics
+      rows -> tracking-error bound -> kinematic slip -> Batch.step(nstep = n_substeps)
+
+Everything that varies per run is per simulation: gains, seeds, initial offsets, references
+(simulations are sorted by controller and reference so each is a contiguous slice; each
+reference is evaluated once per block of 1000 steps with ``sample_array``), disturbances,
+wheel friction (``dof_frictionloss``), plant parameters (every model field in which the
+run's compiled model differs from the batch's is expanded and copied, so each simulation runs
+exactly the model the scalar path compiles; ``set_const`` is not called because the copied
+fields already are the compiled constants), torque mode, faults, estimator and pose rate.
+Simulations of one Batch share physics_dt and n_substeps; ``run_batch`` groups the scenarios by
+them and runs the groups one after the other, in chunks of at most ``nsim`` (memory is flat:
+no traces, one chunk's buffers at a time).
+
+Runs that stop (non-finite state, tracking error over ``limits.max_error``, a MuJoCo warning,
+a ``SimulationError``) are dropped from the ``Batch.step`` ids and reported alone; the others
+go on. Results equal ``loop.run``'s bit for bit (``tests/test_lockstep_engine.py``): the
+transcendentals numpy computes differently from ``math`` (atan2, tanh, hypot) go through
+``math`` (``vec.math_map``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco.batch import MODEL_FIELDS, Batch, SimulationError
+
+from twmr_mj.angles import yaw_from_quat_wxyz
+from twmr_mj.controllers.sliding import NominalModel
+from twmr_mj.lockstep.controllers import (
+    BatchedBackstepping,
+    BatchedBFSMC,
+    BatchedBSMC,
+    BatchedFuzzyTerm,
+    BatchedPI,
+)
+from twmr_mj.lockstep.estimator import BatchedEKF
+from twmr_mj.lockstep.metrics import BatchedMetrics
+from twmr_mj.lockstep.streams import StepStreams
+from twmr_mj.lockstep.vec import math_map
+from twmr_mj.loop import traction_limit
+from twmr_mj.params import RobotParams
+from twmr_mj.plant import build_model
+from twmr_mj.scenario import Scenario
+
+__all__ = ["BatchInputError", "BatchRunResult", "run_batch", "run_tasks"]
+
+BLOCK = 1000
+"""Control steps per block: reference evaluation, noise rows, metric folding (loop.REF_BLOCK)."""
+
+
+class BatchInputError(ValueError):
+    """Input the batch engine cannot run (one line, raised before anything runs)."""
+
+
+@dataclass
+class BatchRunResult:
+    """One run's outcome, as ``loop.run`` reports it (no trace).
+
+    Attributes:
+        scenario: the scenario.
+        metrics: ``loop.RunResult.metrics``.
+        counts: ``loop.RunResult.counts``.
+        completed: False if the run stopped early.
+        stop_reason: why ("" if completed), the scalar loop's text.
+        t_stop: simulated time reached [s] (``RunDiverged.t``; the duration if completed).
+    """
+
+    scenario: Scenario
+    metrics: dict[str, float]
+    counts: dict[str, int]
+    completed: bool = True
+    stop_reason: str = ""
+    t_stop: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+# ---- model per simulation ------------------------------------------------------------------
+_DIFF_CACHE: dict[tuple[RobotParams, RobotParams], list[str]] = {}
+
+
+def _model_diff(base: RobotParams, other: RobotParams) -> list[str]:
+    """The model fields in which ``other``'s compiled model differs from ``base``'s.
+
+    Raises BatchInputError if one of them cannot be given per-simulation values."""
+    key = (base, other)
+    if key not in _DIFF_CACHE:
+        m0, m1 = build_model(base), build_model(other)
+        out = []
+        for name in dir(m0):
+            a = getattr(m0, name, None)
+            if name.startswith("_") or not isinstance(a, np.ndarray):
+                continue
+            b = getattr(m1, name)
+            if a.shape != b.shape or not np.array_equal(a, b, equal_nan=True):
+                if name not in MODEL_FIELDS or a.shape != b.shape:
+                    raise BatchInputError(f"plant parameters {other} change model field "
+                                          f"{name!r}, which mujoco.batch cannot expand")
+                out.append(name)
+        for name in ("timestep", "gravity", "integrator"):
+            if not np.array_equal(np.asarray(getattr(m0.opt, name)),
+                                  np.asarray(getattr(m1.opt, name))):
+                raise BatchInputError(f"plant parameters {other} change opt.{name}")
+        _DIFF_CACHE[key] = out
+    return _DIFF_CACHE[key]
+
+
+# ---- public API ----------------------------------------------------------------------------
+def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 512,
+              plant_params: RobotParams | Sequence[RobotParams | None] | None = None,
+              physics: str = "mujoco") -> list[BatchRunResult]:
+    """Run scenarios in lockstep; one result per scenario, in order.
+
+    Args:
+        scenarios: the runs.
+        nthread: threads of each ``mujoco.batch.Batch``.
+        nsim: simulations per Batch at most (chunks of at most this many; >= 1).
+        plant_params: the MuJoCo plants' parameters: one set for all, one per scenario
+            (None entries: the scenario's own), or None (``Scenario.plant_params()``).
+        physics: ``"mujoco"`` only (the analytic plant is a scalar-loop feature).
+
+    Raises:
+        BatchInputError: nsim or nthread < 1, physics not mujoco, plant_params of the wrong
+            length, or plant parameters whose model cannot share a Batch.
+    """
+    scs = list(scenarios)
+    if isinstance(nsim, bool) or not isinstance(nsim, int) or nsim < 1:
+        raise BatchInputError(f"nsim = {nsim!r}: expected an integer >= 1")
+    if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 1:
+        raise BatchInputError(f"nthread = {nthread!r}: expected an integer >= 1")
+    if physics != "mujoco":
+        raise BatchInputError(f"physics = {physics!r}: the batch engine runs the MuJoCo plant "
+                              "only; use loop.run(physics='analytic') for the analytic one")
+    if plant_params is None or isinstance(plant_params, RobotParams):
+        pps = [plant_params or sc.plant_params() for sc in scs]
+    else:
+        given = list(plant_params)
+        if len(given) != len(scs):
+            raise BatchInputError(f"plant_params: {len(given)} sets for {len(scs)} scenarios")
+        pps = [p or sc.plant_params() for p, sc in zip(given, scs, strict=True)]
+    # groups that can share a Batch: same physics timestep and substeps
+    groups: dict[tuple[float, int], list[int]] = {}
+    for i, sc in enumerate(scs):
+        groups.setdefault((sc.physics_dt, sc.n_substeps), []).append(i)
+    for idx in groups.values():  # fail before anything runs
+        for i in idx:
+            _model_diff(pps[idx[0]], pps[i])
+    results: list[BatchRunResult | None] = [None] * len(scs)
+    for idx in groups.values():
+        # contiguous slices per controller and reference inside a chunk
+        idx = sorted(idx, key=lambda i: (scs[i].controller, _ref_key(scs[i])))
+        for start in range(0, len(idx), nsim):
+            part = idx[start:start + nsim]
+            out = _Chunk([scs[i] for i in part], [pps[i] for i in part], pps[idx[0]],
+                         nthread).run()
+            for i, r in zip(part, out, strict=True):
+                results[i] = r
+    return [r for r in results if r is not None]
+
+
+def run_tasks(tasks: Sequence[Any], nthread: int = 1, nsim: int = 512) -> list[Any]:
+    """``[twmr_mj.tuning.batch.run_task(t) for t in tasks]`` on the batch engine.
+
+    Each ``RunOutcome`` carries the same metrics, ``completed``, ``t_stop``, ``reason`` and
+    ``counts`` as ``run_task``'s; ``wall`` is the chunk's wall time shared out per run.
+    """
+    import os
+    import resource
+    import time
+
+    from twmr_mj.scenario import from_dict
+    from twmr_mj.tuning.batch import RunOutcome, _fixed_mmap_threshold
+
+    _fixed_mmap_threshold()
+    scs = [from_dict(t.scenario, f"<task {t.tag!r}>") for t in tasks]
+    t0 = time.perf_counter()
+    res = run_batch(scs, nthread=nthread, nsim=nsim,
+                    plant_params=[t.plant_params for t in tasks])
+    wall = (time.perf_counter() - t0) / max(1, len(tasks))
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return [RunOutcome(metrics=dict(r.metrics), completed=r.completed, t_stop=float(r.t_stop),
+                       duration=sc.duration, max_error_bound=sc.max_error, reason=r.stop_reason,
+                       tag=t.tag, wall=wall, worker=os.getpid(), worker_peak_rss_kb=rss,
+                       counts=dict(r.counts))
+            for t, sc, r in zip(tasks, scs, res, strict=True)]
+
+
+def _ref_key(sc: Scenario) -> tuple[str, tuple[tuple[str, Any], ...]]:
+    return sc.trajectory, tuple(sorted((k, repr(v)) for k, v in sc.trajectory_params.items()))
+
+
+def _contiguous(values: Sequence[Any]) -> list[tuple[Any, int, int]]:
+    """Runs of equal values: (value, start, end)."""
+    out: list[tuple[Any, int, int]] = []
+    for i, v in enumerate(values):
+        if out and out[-1][0] == v:
+            out[-1] = (v, out[-1][1], i + 1)
+        else:
+            out.append((v, i, i + 1))
+    return out
+
+
+def _col(values: Sequence[float]) -> np.ndarray:
+    return np.array([float(v) for v in values], dtype=np.float64)
+
+
+class _Chunk:
+    """One Batch of compatible runs: build, step, finish."""
+
+    def __init__(self, scs: list[Scenario], pps: list[RobotParams], base: RobotParams,
+                 nthread: int) -> None:
+        self.scs, self.pps = scs, pps
+        n = self.n = len(scs)
+        sc0 = scs[0]
+        self.dt = dt = sc0.control_dt
+        if any(sc.control_dt != dt for sc in scs):
+            raise BatchInputError("scenarios of one Batch need the same control_dt")
+        model = build_model(base)
+        if abs(model.opt.timestep - sc0.physics_dt) > 0:
+            model.opt.timestep = sc0.physics_dt
+        m = model
+        self.a = int(m.jnt_qposadr[m.joint("root").id])
+        self.dof_r, self.dof_l = (int(m.jnt_dofadr[m.joint(f"wheel_{s}").id])
+                                  for s in ("right", "left"))
+        self.chassis = m.body("chassis").id
+        b = self.b = Batch(model, n, nthread, persistent=True)
+        for name in sorted({f for p in pps for f in _model_diff(base, p)}):
+            arr = b.expand(name)
+            for i, p in enumerate(pps):
+                if p != base:
+                    arr[i] = getattr(build_model(p), name)
+        fl = b.expand("dof_frictionloss")
+        for i, sc in enumerate(scs):
+            fl[i, self.dof_r], fl[i, self.dof_l] = sc.friction
+        self.torque_mode = np.array([sc.plant == "torque" for sc in scs])
+        if self.torque_mode.any():
+            g, bias = b.expand("actuator_gainprm"), b.expand("actuator_biasprm")
+            g[self.torque_mode] = 0.0
+            bias[self.torque_mode] = 0.0
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+        qpos = b.bind("qpos")
+        a = self.a
+        refs = [sc.make_reference() for sc in scs]
+        pose0 = []
+        for i, (sc, p, ref) in enumerate(zip(scs, pps, refs, strict=True)):
+            x0r, y0r, th0r = ref.initial_pose()
+            dx, dy, dth = sc.initial_offset
+            x, y, th = x0r + dx, y0r + dy, th0r + dth
+            qpos[i, a:a + 3] = (x, y, p.R)
+            qpos[i, a + 3:a + 7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
+        b.forward()
+        for i in range(n):
+            q = qpos[i].tolist()
+            pose0.append((q[a], q[a + 1], yaw_from_quat_wxyz(*q[a + 3:a + 7])))
+        self.pose0 = pose0
+        self.refs = refs
+        self.n_steps = np.array([round(sc.duration / dt) for sc in scs], dtype=np.int64)
+
+    # ---- the run -------------------------------------------------------------------------
+    def run(self) -> list[BatchRunResult]:  # the hot loop, written flat
+        scs, n, dt, b, a = self.scs, self.n, self.dt, self.b, self.a
+        dof_r, dof_l = self.dof_r, self.dof_l
+        nominal = RobotParams()
+        model = NominalModel.from_params(nominal)
+        # ---- controllers: backstepping over all, an inner loop per controller slice
+        gb = [sc.gains["backstepping"] for sc in scs]
+        outer = BatchedBackstepping([g["k1"] for g in gb], [g["k2"] for g in gb],
+                                    [g["k3"] for g in gb])
+        inners: list[tuple[Any, int, int]] = []
+        for ctrl, lo, hi in _contiguous([sc.controller for sc in scs]):
+            g = [sc.gains[ctrl] for sc in scs[lo:hi]]
+
+            def col(key: str, g: list[Any] = g) -> list[float]:
+                return [x[key] for x in g]
+
+            inner: Any
+            if ctrl == "bsmc":
+                inner = BatchedBSMC(col("beta_v"), col("beta_w"), col("k_v"), col("k_w"),
+                                    col("alpha"), dt, model=model)
+            elif ctrl == "bfsmc":
+                inner = BatchedBFSMC(col("beta_v"), col("beta_w"),
+                                     BatchedFuzzyTerm(col("k_s_v"), col("k_sdot_v"),
+                                                      col("k_u_v")),
+                                     BatchedFuzzyTerm(col("k_s_w"), col("k_sdot_w"),
+                                                      col("k_u_w")), dt, model=model)
+            else:
+                inner = BatchedPI(col("kp_v"), col("ki_v"), col("kp_w"), col("ki_w"), dt,
+                                  model=model)
+            inners.append((inner, lo, hi))
+        # ---- estimator
+        sig = [sc.pose_noise_std for sc in scs]
+        ekf = BatchedEKF([sc.ekf["sigma_v"] for sc in scs], [sc.ekf["sigma_w"] for sc in scs],
+                         [max(s[0], 1e-6) for s in sig], [max(s[1], 1e-6) for s in sig],
+                         [max(s[2], 1e-6) for s in sig], np.array(self.pose0),
+                         [sc.ekf["gate"] if sc.ekf["gate"] > 0 else None for sc in scs], dt,
+                         [int(sc.ekf.get("reacquire_after", 0)) for sc in scs])
+        est = [sc.estimator for sc in scs]
+        est_all = est[0] if all(e == est[0] for e in est) else ""
+        use_ekf = np.array([e == "ekf" for e in est])
+        use_meas = np.array([e == "measurement" for e in est])
+        metrics = BatchedMetrics(dt, [sc.duration / 2 for sc in scs], BLOCK)
+        meas_every = [max(1, round(1.0 / (sc.pose_rate * dt))) for sc in scs]
+        streams = StepStreams(scs, meas_every, BLOCK)
+        # ---- actuator constants (nominal, as the loop)
+        N, kt, kb, Ra = nominal.gear_ratio, nominal.kt, nominal.kb, nominal.Ra
+        vpt = Ra / (N * kt)
+        emf = kb * N
+        tau_max = traction_limit(nominal)
+        half_r, r_over_2l = 0.5 * nominal.R, nominal.R / (2.0 * nominal.L)
+        v_max_r = _col([sc.faults["voltage_limit_right"] or nominal.supply_voltage for sc in scs])
+        v_max_l = _col([sc.faults["voltage_limit_left"] or nominal.supply_voltage for sc in scs])
+        torque_mode = self.torque_mode
+        all_torque, any_torque = bool(torque_mode.all()), bool(torque_mode.any())
+        # ---- disturbances
+        td = np.array([sc.torque_disturbance for sc in scs], dtype=np.float64).T
+        has_td = bool(np.any(td[0] != 0) or np.any(td[2] != 0))
+        fd = np.array([sc.force_disturbance for sc in scs], dtype=np.float64).T
+        has_force = bool(np.any(fd[0] != 0) or np.any(fd[3] != 0))
+        sd = np.array([getattr(sc, "slip_disturbance", (0.0,) * 6) for sc in scs],
+                      dtype=np.float64).T
+        has_slip_x, has_slip_y = bool(np.any(sd[0] != 0)), bool(np.any(sd[3] != 0))
+        slip_dx, slip_dy = sd[0] * dt, sd[3] * dt
+        # ---- limits and bookkeeping
+        max_err = _col([sc.max_error for sc in scs])
+        max_err_sq = max_err * max_err
+        thr = max_err * (1.0 - 1e-9)  # fast pre-check on e; the exact test is on dx^2 + dy^2
+        nan_steps: dict[int, list[int]] = {}
+        for i, sc in enumerate(scs):
+            if sc.faults["nan_at"] > 0:
+                nan_steps.setdefault(round(sc.faults["nan_at"] / dt), []).append(i)
+        n_steps = self.n_steps
+        k_end = int(n_steps.max())
+        finish_steps = set(n_steps.tolist()) - {k_end}
+        active = np.ones(n, dtype=bool)
+        ids: np.ndarray | None = None
+        reason = [""] * n
+        t_stop = [0.0] * n
+        steps_done = n_steps.copy()
+        snap: dict[int, dict[str, int]] = {}
+        valid = np.full(n, BLOCK, dtype=np.int64)  # metric rows per sim in this block
+        cnt = {k: np.zeros(n, dtype=np.int64) for k in ("meas", "drop", "outl", "sat", "sat_r",
+                                                        "sat_l")}
+        warn_seen = np.zeros(n, dtype=np.int64)
+        # ---- live arrays
+        qpos, qvel = b.bind("qpos"), b.bind("qvel")
+        ctrl, qfrc, xfrc = b.bind("ctrl"), b.bind("qfrc_applied"), b.bind("xfrc_applied")
+        X, Y = qpos[:, a], qpos[:, a + 1]
+        QW, QX, QY, QZ = (qpos[:, a + i] for i in range(3, 7))
+        PHR, PHL = qvel[:, dof_r], qvel[:, dof_l]
+        q_good = qpos.copy()
+        ref_buf = np.zeros((7, BLOCK, n))
+        ref_groups = _contiguous([_ref_key(sc) for sc in scs])
+        ref_of = {key: self.refs[lo] for key, lo, _ in ref_groups}
+        ref_len = {key: int(n_steps[lo:hi].max()) for key, lo, hi in ref_groups}
+        sat_r_buf = np.zeros((BLOCK, n), dtype=bool)
+        sat_l_buf = np.zeros((BLOCK, n), dtype=bool)
+        # scratch
+        e1, e2, e3, e4 = (np.empty(n) for _ in range(4))
+        th = np.empty(n)
+        v, w = np.empty(n), np.empty(n)
+        phr_m, phl_m = np.empty(n), np.empty(n)
+        zx, zy, zth = (_col([p[j] for p in self.pose0]) for j in range(3))
+        xh, yh, thh = np.empty(n), np.empty(n), np.empty(n)
+        tau_r, tau_l = np.empty(n), np.empty(n)
+        vr, vl = np.empty(n), np.empty(n)
+        sat_r, sat_l, sat = (np.empty(n, dtype=bool) for _ in range(3))
+        tau_d = np.zeros(n)
+        m1 = np.empty(n, dtype=bool)
+        mul, add, sub = np.multiply, np.add, np.subtract
+        atan2, hypot = math.atan2, math.hypot
+        substeps = scs[0].n_substeps
+
+        def stop(i: int, k: int, why: str, rows_in_block: int) -> None:
+            nonlocal ids
+            active[i] = False
+            reason[i] = why
+            t_stop[i] = k * dt
+            steps_done[i] = k + 1
+            valid[i] = rows_in_block
+            thr[i] = math.inf
+            snap[i] = {"ekf_updates": int(ekf.n_updates[i]),
+                       "ekf_rejected": int(ekf.n_rejected[i]),
+                       "ekf_predict_only": int(ekf.n_predict_only[i]),
+                       "ekf_reacquired": int(ekf.n_reacquired[i])}
+            ids = np.flatnonzero(active).astype(np.int32)
+
+        def finish_block(k0: int, rows: int) -> None:
+            metrics.flush(k0, rows, valid)
+            mask = np.arange(rows)[:, None] < np.minimum(valid, rows)[None, :]
+            cnt["meas"] += (streams.scheduled[:rows] & mask).sum(axis=0)
+            cnt["drop"] += (streams.scheduled[:rows] & ~streams.arrived[:rows] & mask).sum(0)
+            cnt["outl"] += (streams.outlier[:rows] & mask).sum(axis=0)
+            cnt["sat"] += (metrics.sat[:rows] & mask).sum(axis=0)
+            cnt["sat_r"] += (sat_r_buf[:rows] & mask).sum(axis=0)
+            cnt["sat_l"] += (sat_l_buf[:rows] & mask).sum(axis=0)
+
+        k0 = 0
+        rows = 0
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            for k in range(k_end):
+                j = k - k0
+                if k % BLOCK == 0:
+                    if k:
+                        finish_block(k0, rows)
+                    k0, j = k, 0
+                    rows = min(BLOCK, k_end - k)
+                    valid[:] = np.where(active, BLOCK, 0)
+                    streams.fill(k, rows, active)
+                    for key, lo, hi in ref_groups:
+                        kk = min(k + BLOCK, ref_len[key])
+                        if kk <= k:
+                            continue
+                        smp = ref_of[key].sample_array(np.arange(k, kk) * dt)
+                        ref_buf[:, :kk - k, lo:hi] = smp.T[:, :, None]
+                if k in finish_steps:  # runs of a shorter duration end here
+                    for i in np.flatnonzero(active & (n_steps == k)).tolist():
+                        active[i] = False
+                        valid[i] = j
+                        thr[i] = math.inf
+                    ids = np.flatnonzero(active).astype(np.int32)
+                if ids is not None and ids.size == 0:
+                    break
+                # pose from the quaternion (the loop's inline atan2)
+                mul(QW, QZ, out=e1)
+                mul(QX, QY, out=e2)
+                add(e1, e2, out=e1)
+                mul(2.0, e1, out=e1)
+                mul(QY, QY, out=e2)
+                mul(QZ, QZ, out=e3)
+                add(e2, e3, out=e2)
+                mul(2.0, e2, out=e2)
+                sub(1.0, e2, out=e2)
+                math_map(atan2, th, e1, e2)
+                if k in nan_steps:
+                    for i in nan_steps[k]:
+                        if active[i]:
+                            qvel[i, dof_r] = math.nan
+                # non-finite state (NaN and inf propagate through the sum)
+                add(X, Y, out=e1)
+                add(e1, th, out=e1)
+                add(e1, PHR, out=e1)
+                add(e1, PHL, out=e1)
+                if not math.isfinite(float(np.add.reduce(e1))):
+                    for i in np.flatnonzero(~np.isfinite(e1) & active).tolist():
+                        g = q_good[i].tolist()
+                        x0, y0 = g[a], g[a + 1]
+                        t0 = yaw_from_quat_wxyz(*g[a + 3:a + 7])
+                        stop(i, k, f"non-finite state; last good pose x = {x0:.4f} m, "
+                                   f"y = {y0:.4f} m, theta = {t0:.4f} rad", j)
+                        qpos[i] = q_good[i]
+                        qvel[i] = 0.0
+                    if not active.any():
+                        break
+                np.copyto(q_good, qpos)
+                # encoders and odometry (eq 3.9-3.10)
+                if streams.has_encoder_noise:
+                    add(PHR, streams.enc[0][j], out=phr_m)
+                    add(PHL, streams.enc[1][j], out=phl_m)
+                else:
+                    phr_m[:] = PHR
+                    phl_m[:] = PHL
+                add(phr_m, phl_m, out=v)
+                mul(half_r, v, out=v)
+                sub(phr_m, phl_m, out=w)
+                mul(r_over_2l, w, out=w)
+                # pose measurement
+                have = streams.any_arrived[j]
+                arrived = streams.arrived[j]
+                if have:
+                    nx, ny, nth = streams.noise
+                    add(X, nx[j], out=zx, where=arrived)
+                    add(Y, ny[j], out=zy, where=arrived)
+                    add(th, nth[j], out=zth, where=arrived)
+                if k:
+                    ekf.predict(v, w)
+                if have:
+                    ekf.update(zx, zy, zth, arrived)
+                if est_all == "ekf":
+                    xh, yh, thh = ekf.x, ekf.y, ekf.th
+                elif est_all == "truth":
+                    xh, yh, thh = X, Y, th
+                elif est_all == "measurement":
+                    xh, yh, thh = zx, zy, zth
+                else:
+                    for dst, tru, zz, ee in ((xh, X, zx, ekf.x), (yh, Y, zy, ekf.y),
+                                             (thh, th, zth, ekf.th)):
+                        dst[:] = tru
+                        np.copyto(dst, zz, where=use_meas)
+                        np.copyto(dst, ee, where=use_ekf)
+                # reference and controllers
+                x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot = (ref_buf[c, j] for c in range(7))
+                v_c, w_c, v_c_dot, w_c_dot, _, _, _ = outer.command(
+                    x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot, xh, yh, thh, v, w)
+                for inner, lo, hi in inners:
+                    tr, tl = inner.torque(v_c[lo:hi], w_c[lo:hi], v_c_dot[lo:hi],
+                                          w_c_dot[lo:hi], v[lo:hi], w[lo:hi])
+                    tau_r[lo:hi] = tr
+                    tau_l[lo:hi] = tl
+                t = k * dt
+                # disturbances (eq 5.4 on both wheel joints; a force on the chassis)
+                if has_td:
+                    mul(td[3], t, out=e1)
+                    np.sin(e1, out=e1)
+                    mul(td[2], e1, out=tau_d)
+                    np.copyto(tau_d, td[0], where=t < td[1])
+                    if not any_torque:
+                        qfrc[:, dof_r] = tau_d
+                        qfrc[:, dof_l] = tau_d
+                if has_force:
+                    xfrc[:, self.chassis, 0] = np.where((fd[1] <= t) & (t <= fd[2]), fd[0], 0.0)
+                    xfrc[:, self.chassis, 1] = np.where((fd[4] <= t) & (t <= fd[5]), fd[3], 0.0)
+                # actuator
+                if not all_torque:
+                    mul(vpt, tau_r, out=vr)
+                    mul(emf, phr_m, out=e1)
+                    add(vr, e1, out=vr)
+                    mul(vpt, tau_l, out=vl)
+                    mul(emf, phl_m, out=e2)
+                    add(vl, e2, out=vl)
+                    np.abs(vr, out=e3)
+                    np.greater(e3, v_max_r, out=sat_r)
+                    np.abs(vl, out=e3)
+                    np.greater(e3, v_max_l, out=sat_l)
+                    np.logical_or(sat_r, sat_l, out=sat)
+                    if any_torque:
+                        sat_r &= ~torque_mode
+                        sat_l &= ~torque_mode
+                        sat &= ~torque_mode
+                    if sat.any():
+                        np.clip(vr, -v_max_r, v_max_r, out=vr)
+                        np.clip(vl, -v_max_l, v_max_l, out=vl)
+                        # the torque actually delivered (at the measured speed)
+                        sub(vr, e1, out=e3)
+                        np.divide(e3, vpt, out=e3)
+                        np.copyto(tau_r, e3, where=sat)
+                        sub(vl, e2, out=e3)
+                        np.divide(e3, vpt, out=e3)
+                        np.copyto(tau_l, e3, where=sat)
+                    ctrl[:, 0] = vr
+                    ctrl[:, 1] = vl
+                else:
+                    sat[:] = False
+                    sat_r[:] = False
+                    sat_l[:] = False
+                if any_torque:
+                    np.abs(tau_r, out=e3)
+                    np.greater(e3, tau_max, out=m1)
+                    m1 &= torque_mode
+                    sat_r |= m1
+                    np.clip(tau_r, -tau_max, tau_max, out=e3)
+                    np.copyto(tau_r, e3, where=m1)
+                    np.abs(tau_l, out=e3)
+                    np.greater(e3, tau_max, out=m1)
+                    m1 &= torque_mode
+                    sat_l |= m1
+                    np.clip(tau_l, -tau_max, tau_max, out=e3)
+                    np.copyto(tau_l, e3, where=m1)
+                    sat_t = sat_r | sat_l
+                    sat |= sat_t & torque_mode
+                    add(tau_r, tau_d, out=e1)
+                    add(tau_l, tau_d, out=e2)
+                    if not all_torque:
+                        np.copyto(e1, tau_d, where=~torque_mode)
+                        np.copyto(e2, tau_d, where=~torque_mode)
+                    if has_td or any_torque:
+                        qfrc[:, dof_r] = e1
+                        qfrc[:, dof_l] = e2
+                for inner, lo, hi in inners:
+                    inner.notify_saturation(sat[lo:hi])
+                # metrics rows
+                metrics.tau_r[j] = tau_r
+                metrics.tau_l[j] = tau_l
+                metrics.sat[j] = sat
+                sat_r_buf[j] = sat_r
+                sat_l_buf[j] = sat_l
+                sub(th_r, th, out=metrics.heading[j])
+                sub(X, x_r, out=e1)
+                sub(Y, y_r, out=e2)
+                ej = metrics.e[j]
+                math_map(hypot, ej, e1, e2)
+                np.greater(ej, thr, out=m1)
+                if m1.any():  # exact test, (x_r - x)^2 + (y_r - y)^2 > max_error^2
+                    sub(x_r, X, out=e1)
+                    sub(y_r, Y, out=e2)
+                    mul(e1, e1, out=e3)
+                    mul(e2, e2, out=e4)
+                    add(e3, e4, out=e3)
+                    for i in np.flatnonzero((e3 > max_err_sq) & active).tolist():
+                        stop(i, k, f"tracking error {hypot(x_r[i] - X[i], y_r[i] - Y[i]):.3f}"
+                                   f" m passed the bound limits.max_error = "
+                                   f"{scs[i].max_error} m", j + 1)
+                    if not active.any():
+                        break
+                # kinematic slip: the chassis moves by (vx dt, vy dt) inside its window
+                if has_slip_x:
+                    np.add(X, slip_dx, out=X, where=(sd[1] <= t) & (t <= sd[2]) & (sd[0] != 0))
+                if has_slip_y:
+                    np.add(Y, slip_dy, out=Y, where=(sd[4] <= t) & (t <= sd[5]) & (sd[3] != 0))
+                try:
+                    b.step(ids=ids, nstep=substeps)
+                except SimulationError as exc:
+                    for i in np.asarray(exc.ids).tolist():
+                        if active[i]:
+                            stop(i, k, f"MuJoCo error: {b.error(i)}", j + 1)
+                if k % 1000 == 999:
+                    wn = b.warning[:, :, 1].sum(axis=1)
+                    for i in np.flatnonzero((wn > warn_seen) & active).tolist():
+                        stop(i, k, self._warning_text(i), j + 1)
+            else:
+                k = k_end
+            finish_block(k0, rows)
+        # ---- finish
+        wn_all = b.warning[:, :, 1].sum(axis=1)
+        out: list[BatchRunResult] = []
+        for i, sc in enumerate(scs):
+            if not reason[i] and wn_all[i]:
+                reason[i] = self._warning_text(i)
+                t_stop[i] = (int(n_steps[i]) - 1) * dt
+                steps_done[i] = n_steps[i]
+            e_counts = snap.get(i) or {
+                "ekf_updates": int(ekf.n_updates[i]), "ekf_rejected": int(ekf.n_rejected[i]),
+                "ekf_predict_only": int(ekf.n_predict_only[i]),
+                "ekf_reacquired": int(ekf.n_reacquired[i])}
+            counts = {"steps": int(steps_done[i]), "saturated_steps": int(cnt["sat"][i]),
+                      "ekf_updates": e_counts["ekf_updates"],
+                      "ekf_rejected": e_counts["ekf_rejected"],
+                      "measurements": int(cnt["meas"][i]),
+                      "mujoco_warnings": int(wn_all[i]),
+                      "saturated_steps_right": int(cnt["sat_r"][i]),
+                      "saturated_steps_left": int(cnt["sat_l"][i]),
+                      "dropped_measurements": int(cnt["drop"][i]),
+                      "outliers_injected": int(cnt["outl"][i]),
+                      "ekf_predict_only": e_counts["ekf_predict_only"],
+                      "ekf_reacquired": e_counts["ekf_reacquired"]}
+            out.append(BatchRunResult(scenario=sc, metrics=metrics.result(i), counts=counts,
+                                      completed=not reason[i], stop_reason=reason[i],
+                                      t_stop=t_stop[i] if reason[i] else sc.duration))
+        return out
+
+    def _warning_text(self, i: int) -> str:
+        w = self.b.warning[i]
+        for j in range(w.shape[0]):
+            if w[j, 1]:
+                return f"MuJoCo warning {mujoco.mjtWarning(j).name} (x{int(w[j, 1])})"
+        return "MuJoCo warning"
