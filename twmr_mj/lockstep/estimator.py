@@ -215,8 +215,8 @@ class BatchedEKF:
         k20 = p02 * i00 + p12 * i01 + p22 * i02
         k21 = p02 * i01 + p12 * i11 + p22 * i12
         k22 = p02 * i02 + p12 * i12 + p22 * i22
-        x = self.x + k00 * n0 + k01 * n1 + k02 * n2
-        y = self.y + k10 * n0 + k11 * n1 + k12 * n2
+        x = self.x + (k00 * n0 + k01 * n1 + k02 * n2)  # the scalar's +=
+        y = self.y + (k10 * n0 + k11 * n1 + k12 * n2)
         th = self.th + k20 * n0 + k21 * n1 + k22 * n2
         wrap_angle_(th, self._mask)
         g00 = 1.0 - k00

@@ -76,5 +76,5 @@ class StepStreams:
                 er, el = self.enc
                 for j in range(rows):
                     er[j, i], el[j, i] = ms.encoder_noise(k0 + j)
-        self.any_scheduled = [bool(x) for x in self.scheduled.any(axis=1)]
-        self.any_arrived = [bool(x) for x in self.arrived.any(axis=1)]
+        self.any_scheduled = [bool(x) for x in np.asarray(self.scheduled.any(axis=1)).tolist()]
+        self.any_arrived = [bool(x) for x in np.asarray(self.arrived.any(axis=1)).tolist()]
