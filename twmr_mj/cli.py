@@ -720,6 +720,96 @@ def _add_batch_commands(sub: Any) -> None:
     sw.set_defaults(func=_cmd_sweep)
 
 
+# ---- study (issue 10): BSMC vs BFSMC on the same draws, verdicts from intervals -------------
+def _cmd_study(args: argparse.Namespace) -> int:
+    from twmr_mj import study
+    from twmr_mj.study import report, runner
+    from twmr_mj.study.core import KEY_METRICS
+    from twmr_mj.tuning.batch import BatchError
+
+    quick = 2 if args.quick else None
+    config = study.StudyConfig(
+        experiments=tuple(args.experiments),
+        protocols=("shared", "thesis") if args.protocol == "both" else (args.protocol,),
+        n_offsets=args.offsets if args.offsets is not None else quick or 16,
+        n_seeds=args.seeds if args.seeds is not None else quick or 5,
+        seed=args.seed, confidence=args.confidence, overrides=tuple(args.set),
+        quick=args.quick, outer_from=args.outer_from)
+    # --retune (the tuning protocol; not built here): tune first, then hand the gains to the
+    # evaluation as StudyConfig(gains_override={trajectory: {controller: gain tables}}).
+    try:
+        plan = study.plan_study(config)
+        out = _writable_dir(args.out, "--out")
+        if out.exists() and not args.force:
+            raise UsageError(f"--out {args.out}: the study folder exists; use --force to "
+                             "write into it")
+        pool = runner.PoolRunner(args.workers, args.scheduler, engine=args.engine)
+    except (study.StudyError, BatchError, ValueError) as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise UsageError(str(exc)) from None
+    try:
+        with pool:
+            result = study.run_study(config, pool, plan=plan, runner_name=pool.description)
+    except BatchError as exc:
+        raise UsageError(str(exc)) from None
+    command = "twmr-mj " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["study"] else ""
+    written = report.write_report(result, out, command)
+    if args.json:
+        print(_dumps(result.summary()))
+    else:
+        print(f"{'protocol':<8} {'experiment':<30} {'metric':<14} {'mean diff':>11} "
+              f"{'CI':>25} {'n':>4}  verdict")
+        for r in result.rows:
+            if r.metric in KEY_METRICS:
+                s = r.stats
+                print(f"{r.protocol:<8} {r.experiment:<30} {r.metric:<14} {s.mean_diff:>11.4g} "
+                      f"{f'[{s.ci[0]:.3g}, {s.ci[1]:.3g}]':>25} {s.n:>4}  {s.verdict}")
+    print(f"wrote {', '.join(str(p) for p in written)} ({len(result.outcomes)} runs in "
+          f"{result.elapsed:.0f} s)", file=sys.stderr)
+    return 0
+
+
+def _add_study_command(sub: Any) -> None:
+    st = sub.add_parser("study", help="BSMC vs BFSMC on the same draws (offsets x noise seeds):"
+                                      " paired differences, intervals, verdicts, a report")
+    st.add_argument("experiments", nargs="*", metavar="EXPERIMENT",
+                    help="experiments to run (default: all; names in twmr_mj/study/"
+                         "experiments.py)")
+    st.add_argument("--out", default="study", metavar="DIR",
+                    help="study folder for report.md, figures, study.json, runs.csv "
+                         "(default: ./study)")
+    st.add_argument("--force", action="store_true", help="write into an existing folder")
+    st.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    st.add_argument("--offsets", type=int, help="Latin-hypercube initial offsets besides the "
+                                                "zero offset (default 16; 2 with --quick)")
+    st.add_argument("--seeds", type=int, help="noise seeds per offset (default 5; 2 with "
+                                              "--quick)")
+    st.add_argument("--confidence", type=float, default=0.95,
+                    help="level of the intervals, in (0, 1) (default 0.95)")
+    st.add_argument("--protocol", choices=("shared", "thesis", "both"), default="shared",
+                    help="shared outer loop (default), each its own (thesis), or both")
+    st.add_argument("--outer-from", choices=("auto", "bsmc", "bfsmc"), default="auto",
+                    help="shared protocol: whose outer gains (default: the trajectory's "
+                         "_outer.toml, else BSMC's file)")
+    st.add_argument("--engine", choices=("pool", "batch"), default="pool",
+                    help="one run per task (pool, default) or chunks on the batched engine")
+    st.add_argument("--quick", action="store_true",
+                    help="smoke test: 4 s runs, 2 offsets x 2 seeds, small Pareto and "
+                         "discretisation sets")
+    _add_batch_options_no_duration(st)
+    st.set_defaults(func=_cmd_study)
+
+
+def _add_batch_options_no_duration(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key of every scenario, e.g. --set duration=10")
+    p.add_argument("--workers", type=int, help="local worker processes (default: all CPUs)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on this Dask scheduler instead of a local process pool")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="twmr-mj",
@@ -763,6 +853,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--force", action="store_true", help="replace an existing report")
     rep.set_defaults(func=_cmd_reproduce)
     _add_batch_commands(sub)
+    _add_study_command(sub)
     return parser
 
 
