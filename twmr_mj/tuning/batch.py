@@ -46,10 +46,22 @@ __all__ = [
     "ProgressLine",
     "RunOutcome",
     "RunTask",
+    "ENGINES",
+    "map_outcomes",
     "map_runs",
     "open_executor",
+    "run_chunk",
     "run_task",
 ]
+
+ENGINES = ("batch", "pool")
+"""How a batch of runs is computed: ``batch`` (default): chunks of runs stepped in lockstep on
+``mujoco.batch`` (``twmr_mj.lockstep``), one chunk per worker task; ``pool``: one run per worker
+task on the scalar loop (``loop.run``). Both give the same outcomes (tests/test_lockstep_*)."""
+MAX_CHUNK = 256
+"""Runs per chunk on the batch engine at most (the engine's cost per robot-step is flat from
+about 128 simulations on, tools/bench_batch.py; smaller chunks keep every worker busy and a
+lost chunk cheap)."""
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -164,6 +176,68 @@ def run_task(task: RunTask) -> RunOutcome:
         counts=dict(result.counts))
 
 
+def run_chunk(tasks: Sequence[RunTask]) -> list[RunOutcome]:
+    """Run a chunk of tasks in lockstep on the batch engine (in whatever process the executor
+    chose); the same outcomes as ``[run_task(t) for t in tasks]``.
+
+    Raises:
+        KeyboardInterrupt: the chunk was interrupted.
+    """
+    from twmr_mj import lockstep
+
+    _fixed_mmap_threshold()
+    out: list[RunOutcome] = lockstep.run_tasks(list(tasks), nthread=1)
+    return out
+
+
+def check_engine(engine: str) -> str:
+    """A valid engine name (BatchError otherwise)."""
+    if engine not in ENGINES:
+        raise BatchError(f"--engine {engine}: expected one of {', '.join(ENGINES)}")
+    return engine
+
+
+def chunks(n: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[tuple[int, int]]:
+    """Split n tasks into contiguous [start, stop) chunks: at least one per worker (when there
+    are enough tasks), at most ``max_chunk`` each, sizes differing by at most one."""
+    if n <= 0:
+        return []
+    k = max(min(workers, n), -(-n // max_chunk))
+    base, extra = divmod(n, k)
+    out, start = [], 0
+    for i in range(k):
+        stop = start + base + (1 if i < extra else 0)
+        out.append((start, stop))
+        start = stop
+    return out
+
+
+def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask], *,
+                 engine: str = "batch",
+                 on_result: Callable[[int, RunOutcome], None] | None = None,
+                 max_chunk: int = MAX_CHUNK) -> list[RunOutcome]:
+    """``[run_task(t) for t in tasks]`` on the executor with the chosen engine, in task order.
+
+    With ``engine="batch"`` the tasks go out in contiguous chunks (:func:`chunks`), each run in
+    lockstep by one worker (on Dask each chunk is one task); ``on_result`` is still called once
+    per run, as its chunk finishes.
+    """
+    check_engine(engine)
+    if engine == "pool":
+        return map_runs(handle, run_task, tasks, on_result=on_result)
+    workers = handle.workers if isinstance(handle, ExecutorHandle) else default_workers()
+    spans = chunks(len(tasks), workers, max_chunk)
+    parts = [list(tasks[a:b]) for a, b in spans]
+
+    def chunk_done(j: int, outs: list[RunOutcome]) -> None:
+        if on_result is not None:
+            for i, out in enumerate(outs, spans[j][0]):
+                on_result(i, out)
+
+    done = map_runs(handle, run_chunk, parts, window=max(2, 2 * workers), on_result=chunk_done)
+    return [o for outs in done for o in outs]
+
+
 # ---- executors -----------------------------------------------------------------------------
 def _worker_init() -> None:
     """Process-pool worker start: leave Ctrl-C to the main process."""
@@ -270,7 +344,7 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
                               "worker threads)", client)
     n = check_workers(workers)
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch"])
+    ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch", "twmr_mj.lockstep"])
     pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
     return ExecutorHandle(pool, n, f"process pool ({n} worker{'s' if n > 1 else ''})")
 

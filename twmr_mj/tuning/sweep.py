@@ -218,7 +218,8 @@ def prepare_tasks(bases: Mapping[str, Mapping[str, Any]], draws: Sequence[Mappin
 def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
               handle: batch.ExecutorHandle | Any, *,
               on_result: Callable[[int, batch.RunOutcome], None] | None = None,
-              tasks: Sequence[batch.RunTask] | None = None) -> SweepResult:
+              tasks: Sequence[batch.RunTask] | None = None,
+              engine: str = "batch") -> SweepResult:
     """Run the sweep.
 
     Args:
@@ -228,6 +229,8 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
         handle: executor.
         on_result: progress callback ``(index, outcome)``.
         tasks: the tasks from :func:`prepare_tasks` if already built (validated).
+        engine: ``batch`` (lockstep chunks) or ``pool`` (one run per worker task); the same
+            numbers either way.
 
     Returns:
         The outcomes, per controller in draw order.
@@ -238,7 +241,7 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
     if tasks is None:
         tasks = prepare_tasks(bases, draws)
     t0 = time.perf_counter()
-    outs = batch.map_runs(handle, batch.run_task, tasks, on_result=on_result)
+    outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result)
     per: dict[str, list[batch.RunOutcome]] = {c: [] for c in bases}
     for o in outs:
         per[o.tag[0]].append(o)

@@ -281,7 +281,7 @@ def _write_json_atomic(path: Path, doc: Any) -> None:
 
 def tune(config: TuneConfig, handle: batch.ExecutorHandle | Any, *,
          checkpoint: Path | None = None, resume: bool = False,
-         progress: Progress | None = None) -> TuneResult:
+         progress: Progress | None = None, engine: str = "batch") -> TuneResult:
     """Run the PSO (module docstring).
 
     Args:
@@ -290,6 +290,8 @@ def tune(config: TuneConfig, handle: batch.ExecutorHandle | Any, *,
         checkpoint: JSON file written after each iteration (None: no checkpoints).
         resume: continue from ``checkpoint``.
         progress: event callback (see :data:`Progress`).
+        engine: ``batch`` (each iteration's runs in lockstep chunks) or ``pool``; the same
+            result either way (not part of the checkpoint's fingerprint).
 
     Returns:
         The best gains and the convergence history.
@@ -344,7 +346,7 @@ def tune(config: TuneConfig, handle: batch.ExecutorHandle | Any, *,
                 progress("run", {"iteration": it, "done": done[0], "total": total,
                                  "best": best_so_far})
 
-        batch.map_runs(handle, batch.run_task, tasks, on_result=on_result)
+        batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result)
         runs += len(tasks)
         per_particle = costs.sum(axis=1)
         before = pso.gbest_cost
