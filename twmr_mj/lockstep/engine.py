@@ -391,11 +391,14 @@ class _Chunk:
             steps_done[i] = k + 1
             valid[i] = rows_in_block
             thr[i] = math.inf
+            snapshot(i)
+            ids = np.flatnonzero(active).astype(np.int32)
+
+        def snapshot(i: int) -> None:  # the EKF counters when run i ends
             snap[i] = {"ekf_updates": int(ekf.n_updates[i]),
                        "ekf_rejected": int(ekf.n_rejected[i]),
                        "ekf_predict_only": int(ekf.n_predict_only[i]),
                        "ekf_reacquired": int(ekf.n_reacquired[i])}
-            ids = np.flatnonzero(active).astype(np.int32)
 
         def finish_block(k0: int, rows: int) -> None:
             metrics.flush(k0, rows, valid)
@@ -430,6 +433,7 @@ class _Chunk:
                         active[i] = False
                         valid[i] = j
                         thr[i] = math.inf
+                        snapshot(i)
                     ids = np.flatnonzero(active).astype(np.int32)
                 if ids is not None and ids.size == 0:
                     break

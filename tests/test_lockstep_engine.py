@@ -1,0 +1,136 @@
+"""The lockstep engine against loop.run: every scenario, all three inner loops, one batch."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from twmr_mj import loop, scenario
+from twmr_mj.lockstep import BatchInputError, run_batch, run_tasks
+from twmr_mj.params import RobotParams
+from twmr_mj.tuning.batch import RunTask, run_task
+
+CONTROLLERS = ("bsmc", "bfsmc", "pi")
+VARIANTS = (  # per-simulation differences mixed into the same batch
+    ["seed=7", "initial_offset.x=0.05", "initial_offset.theta=-0.3"],
+    ["estimator=truth", "plant=torque", "gains.backstepping.k1=5.0"],
+    ["estimator=measurement", "sensors.pose_rate=50.0", "friction.right=0.05",
+     "sensors.encoder_noise_std=0.02"],
+    ["plant_change.m=13.0", "plant_change.I=6.0", "faults.voltage_limit_left=10.0",
+     "faults.outlier_probability=0.2", "faults.outlier_size=0.3",
+     "faults.dropout_probability=0.1"],
+    ["plant_change.R=0.08", "plant_change.L=0.22", "disturbances.force.fx=5.0",
+     "disturbances.force.fx_start=0.5", "disturbances.force.fx_end=1.0", "duration=1.3"],
+)
+
+
+def _scalar(sc: scenario.Scenario) -> loop.RunResult:
+    try:
+        return loop.run(sc)
+    except loop.RunDiverged as exc:
+        assert exc.result is not None
+        return exc.result
+
+
+def _assert_same(sc: scenario.Scenario, got: object, want: loop.RunResult) -> float:
+    """Equal counts, reason, and metrics; returns the largest relative metric difference."""
+    assert got.counts == want.counts, sc.name  # type: ignore[attr-defined]
+    assert got.stop_reason == want.stop_reason, sc.name  # type: ignore[attr-defined]
+    assert got.completed == want.completed  # type: ignore[attr-defined]
+    worst = 0.0
+    gm = got.metrics  # type: ignore[attr-defined]
+    assert gm.keys() == want.metrics.keys()
+    for key, a in want.metrics.items():
+        b = gm[key]
+        if math.isnan(a) or math.isnan(b):
+            assert math.isnan(a) and math.isnan(b), (sc.name, key, a, b)
+            continue
+        rel = abs(a - b) / max(abs(a), 1e-300) if a != b else 0.0
+        assert rel <= 1e-9, (sc.name, sc.controller, key, a, b)
+        worst = max(worst, rel)
+    return worst
+
+
+def _mixed(duration: float) -> list[scenario.Scenario]:
+    scs = []
+    for name in scenario.list_scenarios():
+        for c in CONTROLLERS:
+            scs.append(scenario.load(name, [f"controller={c}", f"duration={duration}"]))
+    for i, extra in enumerate(VARIANTS):
+        c = CONTROLLERS[i % 3]
+        scs.append(scenario.load("circle", [f"controller={c}", "duration=2.0", *extra]))
+    return scs
+
+
+def test_every_scenario_one_mixed_batch_equals_scalar() -> None:
+    scs = _mixed(2.0)
+    res = run_batch(scs, nsim=64)
+    worst = max(_assert_same(sc, r, _scalar(sc)) for sc, r in zip(scs, res, strict=True))
+    assert worst == 0.0  # bit-identical (measured); the requirement is 1e-9
+
+
+def test_small_chunks_give_the_same_numbers() -> None:
+    scs = _mixed(1.0)[:12]
+    a = run_batch(scs, nsim=5)
+    b = run_batch(scs, nsim=64)
+    assert [r.metrics for r in a] == [r.metrics for r in b]
+
+
+def test_a_run_that_stops_mid_batch_stops_alone() -> None:
+    base = ["duration=2.5"]
+    scs = [scenario.load("circle", [*base, "controller=bsmc"]),
+           scenario.load("circle", [*base, "faults.nan_at=0.7", "controller=pi"]),
+           scenario.load("infinity", [*base, "limits.max_error=0.12"]),
+           scenario.load("spiral", [*base, "faults.nan_at=1.5"]),
+           scenario.load("square", [*base, "controller=pi"])]
+    res = run_batch(scs)
+    for sc, r in zip(scs, res, strict=True):
+        want = _scalar(sc)
+        _assert_same(sc, r, want)
+    assert [r.completed for r in res] == [True, False, False, False, True]
+    assert "non-finite" in res[1].stop_reason and "max_error" in res[2].stop_reason
+    assert res[1].t_stop == pytest.approx(0.7)
+
+
+def test_run_tasks_equals_run_task() -> None:
+    tasks = [RunTask(scenario.load("circle", ["duration=1.0", f"seed={s}"]).as_dict(),
+                     plant_params=RobotParams(m=10.0 + s), tag=s) for s in range(3)]
+    tasks.append(RunTask(scenario.load("stair", ["duration=1.0", "limits.max_error=0.05"])
+                         .as_dict(), tag="stop"))
+    got = run_tasks(tasks)
+    for t, g in zip(tasks, got, strict=True):
+        w = run_task(t)
+        assert (g.metrics, g.completed, g.t_stop, g.reason, g.counts, g.tag) == (
+            w.metrics, w.completed, w.t_stop, w.reason, w.counts, w.tag)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"nsim": 0}, "nsim"),
+    ({"nthread": 0}, "nthread"),
+    ({"physics": "analytic"}, "analytic"),
+    ({"plant_params": [RobotParams()] * 2}, "plant_params"),
+])
+def test_bad_input_is_one_line_before_running(kwargs: dict, match: str) -> None:
+    sc = scenario.load("circle", ["duration=0.01"])
+    with pytest.raises(BatchInputError, match=match) as info:
+        run_batch([sc], **kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_timesteps_are_split_into_groups() -> None:
+    scs = [scenario.load("circle", ["duration=0.5"]),
+           scenario.load("circle", ["duration=0.5", "timing.physics_dt=0.0005"]),
+           scenario.load("circle", ["duration=0.5", "timing.physics_dt=0.0005",
+                                    "timing.control_dt=0.002"])]
+    for sc, r in zip(scs, run_batch(scs), strict=True):
+        _assert_same(sc, r, _scalar(sc))
+
+
+@pytest.mark.slow
+def test_full_duration_equals_scalar() -> None:
+    scs = [scenario.load(name, [f"controller={c}"]) for name in scenario.list_scenarios()
+           for c in CONTROLLERS]
+    res = run_batch(scs)
+    worst = max(_assert_same(sc, r, _scalar(sc)) for sc, r in zip(scs, res, strict=True))
+    print(f"largest relative metric difference over {len(scs)} runs of 30 s: {worst:.3g}")
