@@ -25,8 +25,9 @@ from twmr_mj.tuning.batch import RunOutcome, RunTask
 __all__ = ["ENGINES", "PoolRunner", "batch_engine_available", "serial_runner"]
 
 ENGINES = ("pool", "batch")
-CHUNK = 32
-"""Tasks per chunk with ``engine="batch"`` (at most; fewer so every worker gets work)."""
+CHUNK = 256
+"""Tasks per chunk with ``engine="batch"`` (at most; fewer so that every worker gets one):
+the lockstep engine gains with the chunk's width, progress comes per chunk."""
 
 
 def serial_runner(tasks: Sequence[RunTask]) -> list[RunOutcome]:
@@ -135,7 +136,7 @@ class PoolRunner:
                 out = batch.map_runs(self.handle, batch.run_task, tasks,
                                      on_result=lambda i, o: progress(1))
             else:
-                n = max(1, min(CHUNK, -(-total // (4 * self.handle.workers))))
+                n = max(1, min(CHUNK, -(-total // self.handle.workers)))
                 chunks = [list(tasks[i:i + n]) for i in range(0, total, n)]
                 res: list[Any] = batch.map_runs(self.handle, run_chunk, chunks,
                                                 on_result=lambda i, o: progress(len(o)))
