@@ -49,6 +49,7 @@ def bare_batch_step(nsim: int, steps: int, nthread: int) -> float:
 def engine(nsim: int, duration: float, nthread: int) -> float:
     """Seconds per robot-step of the closed loop on the lockstep engine."""
     scs = [scenario.load("circle", [f"duration={duration}", f"seed={i}"]) for i in range(nsim)]
+    run_batch(scs[:1], nsim=1)  # warm the per-process caches (compiled model, fuzzy table)
     t0 = time.perf_counter()
     run_batch(scs, nthread=nthread, nsim=nsim)
     wall = time.perf_counter() - t0
