@@ -22,6 +22,11 @@ VARIANTS = (  # per-simulation differences mixed into the same batch
      "faults.dropout_probability=0.1"],
     ["plant_change.R=0.08", "plant_change.L=0.22", "disturbances.force.fx=5.0",
      "disturbances.force.fx_start=0.5", "disturbances.force.fx_end=1.0", "duration=1.3"],
+    ["disturbances.slip.vx=0.05", "disturbances.slip.vx_start=0.5",
+     "disturbances.slip.vx_end=1.2", "disturbances.slip.vy=-0.03",
+     "disturbances.slip.vy_start=1.0", "disturbances.slip.vy_end=1.8",
+     "disturbances.torque.step=0.3", "disturbances.torque.step_until=0.6",
+     "disturbances.torque.sine_amplitude=0.2", "disturbances.torque.sine_omega=3.0"],
 )
 
 
