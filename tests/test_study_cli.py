@@ -58,6 +58,8 @@ def test_study_end_to_end_json_and_report(tmp_path: Path,
     (["circle", "--workers", "0"], "--workers 0"),
     (["circle", "--set", "duration=-1"], "duration"),
     (["circle", "--engine", "warp"], "--engine"),
+    (["circle", "--scheduler", "nonsense"], "--scheduler nonsense"),
+    (["circle", "--scheduler", "tcp://127.0.0.1:1"], "cannot reach"),
 ])
 def test_bad_input_one_line_exit_2_nothing_written(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
@@ -76,3 +78,20 @@ def _argparse_code(argv: list[str]) -> int:
     with pytest.raises(SystemExit) as exc:
         main(argv)
     return int(exc.value.code or 0)
+
+
+def test_batch_engine_gives_the_pool_outcomes() -> None:
+    from twmr_mj.study import core, runner
+
+    if not runner.batch_engine_available():
+        pytest.skip("twmr_mj.lockstep not here")
+    plan = core.plan_study(core.StudyConfig(("circle",), ("shared",), 2, 2, quick=True,
+                                            overrides=("duration=1",), pareto=False,
+                                            discretisation=False))
+    with runner.PoolRunner(2, engine="batch", quiet=True) as run:
+        got = run(plan.tasks)
+    ref = runner.serial_runner(plan.tasks)
+    assert [o.tag for o in got] == [t.tag for t in plan.tasks]
+    for a, b in zip(got, ref, strict=True):
+        assert a.completed == b.completed
+        assert a.metrics == pytest.approx(b.metrics, rel=1e-9, abs=1e-12, nan_ok=True)

@@ -239,11 +239,15 @@ def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None
     ss_key = "ss_iae" if "ss_iae" in result.metrics else "iae"
     ch_key = "ss_chattering" if "ss_chattering" in result.metrics else "chattering"
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    lost: list[str] = []
     for c in CONTROLLERS:
         st = STYLE[c]
         for noisy in (True, False):
             row = sorted((p for p in pts if p.controller == c and p.noisy == noisy),
                          key=lambda p: p.factor)
+            lost += [f"{st['label']} x{p.factor:g} ({'noise' if noisy else 'no noise'})"
+                     for p in row if not (math.isfinite(p.ss_iae) and
+                                          math.isfinite(p.chattering))]
             row = [p for p in row if math.isfinite(p.ss_iae) and math.isfinite(p.chattering)]
             if not row:
                 continue
@@ -255,15 +259,20 @@ def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None
                     label=f"{st['label']} ({gains} scaled), "
                           f"{'pose noise' if noisy else 'no pose noise'}")
             for p in row:
-                ax.annotate(f"x{p.factor:g}", (p.chattering, p.ss_iae), fontsize=7,
+                fails = f" ({p.failed}/{p.n} failed)" if p.failed else ""
+                ax.annotate(f"x{p.factor:g}{fails}", (p.chattering, p.ss_iae), fontsize=7,
                             xytext=(4, 3), textcoords="offset points", color=st["color"])
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(f"chattering index {ch_key} [N m/s]")
     ax.set_ylabel(f"steady-state IAE {ss_key} [m s]")
-    n = max(p.n for p in pts)
-    ax.set_title(f"{experiment}: switching gains scaled (x1 = tuned), mean over {n} draws",
-                 fontsize=10)
+    n_noisy = max((p.n for p in pts if p.noisy), default=0)
+    n_quiet = max((p.n for p in pts if not p.noisy), default=0)
+    ax.set_title(f"{experiment}: switching gains scaled (x1 = tuned)\nmean over the runs that "
+                 f"did not fail of {n_noisy} draws with noise, {n_quiet} without", fontsize=10)
+    if lost:
+        ax.text(0.01, 0.01, "every run failed, not shown: " + ", ".join(lost),
+                transform=ax.transAxes, fontsize=7, color="crimson", va="bottom", wrap=True)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
