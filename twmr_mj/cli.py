@@ -590,7 +590,7 @@ def _tune(args: argparse.Namespace) -> int:
 
         try:
             result = tune.tune(config, handle, checkpoint=paths["checkpoint"],
-                               resume=args.resume, progress=progress)
+                               resume=args.resume, progress=progress, engine=args.engine)
         except KeyboardInterrupt:
             bar.close()
             print(f"twmr-mj: tune stopped; continue with --resume (checkpoint "
@@ -654,7 +654,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
         try:
             result = sweep.run_sweep(bases, args.draws, args.seed, handle, on_result=on_result,
-                                     tasks=tasks)
+                                     tasks=tasks, engine=args.engine)
         finally:
             bar.close()
     if args.json:
@@ -674,6 +674,9 @@ def _add_batch_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="local worker processes (default: all CPUs)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run on this Dask scheduler instead of a local process pool")
+    p.add_argument("--engine", choices=("batch", "pool"), default="batch",
+                   help="batch (default): each worker steps a chunk of runs in lockstep on "
+                        "mujoco.batch; pool: one run per worker task (same numbers)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 

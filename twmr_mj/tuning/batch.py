@@ -41,12 +41,12 @@ from typing import Any, TextIO, TypeVar
 from twmr_mj.params import RobotParams
 
 __all__ = [
+    "ENGINES",
     "BatchError",
     "ExecutorHandle",
     "ProgressLine",
     "RunOutcome",
     "RunTask",
-    "ENGINES",
     "map_outcomes",
     "map_runs",
     "open_executor",
@@ -226,16 +226,34 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
     if engine == "pool":
         return map_runs(handle, run_task, tasks, on_result=on_result)
     workers = handle.workers if isinstance(handle, ExecutorHandle) else default_workers()
+    # Chunks of alike runs: the engine steps each (controller, reference) group of a chunk as
+    # one slice, so its Python cost per step grows with the number of groups in a chunk.
+    order = sorted(range(len(tasks)), key=lambda i: _group_key(tasks[i]))
     spans = chunks(len(tasks), workers, max_chunk)
-    parts = [list(tasks[a:b]) for a, b in spans]
+    parts = [[tasks[i] for i in order[a:b]] for a, b in spans]
 
     def chunk_done(j: int, outs: list[RunOutcome]) -> None:
         if on_result is not None:
-            for i, out in enumerate(outs, spans[j][0]):
+            for i, out in zip(order[spans[j][0]:spans[j][1]], outs, strict=True):
                 on_result(i, out)
 
     done = map_runs(handle, run_chunk, parts, window=max(2, 2 * workers), on_result=chunk_done)
-    return [o for outs in done for o in outs]
+    results: list[RunOutcome | None] = [None] * len(tasks)
+    for (a, b), outs in zip(spans, done, strict=True):
+        for i, out in zip(order[a:b], outs, strict=True):
+            results[i] = out
+    return [r for r in results if r is not None]
+
+
+def _group_key(task: RunTask) -> tuple[str, ...]:
+    """Runs that the batch engine steps together cheaply: same timing, duration, controller and
+    reference (the sort is stable, so the order inside a group is the tasks' own)."""
+    import json
+
+    sc = task.scenario
+    return (json.dumps(sc.get("timing", {}), sort_keys=True), f"{sc.get('duration', 0):020.6f}",
+            str(sc.get("controller", "")), str(sc.get("trajectory", "")),
+            json.dumps(sc.get("trajectory_params", {}), sort_keys=True))
 
 
 # ---- executors -----------------------------------------------------------------------------

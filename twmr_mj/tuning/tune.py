@@ -51,6 +51,7 @@ __all__ = [
     "TuneResult",
     "penalised_metrics",
     "tune",
+    "tune_many",
     "write_outputs",
 ]
 
@@ -151,7 +152,8 @@ class TuneConfig:
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise TuneError(f"--{label} {v}: expected an integer >= {lo}")
         for sc in self.scenarios:
-            if sc["controller"] != self.vector.controller:
+            # an "outer" vector (backstepping only) is tuned across inner loops
+            if self.vector.controller != "outer" and sc["controller"] != self.vector.controller:
                 raise TuneError(f"scenario {sc['name']}: controller {sc['controller']}, but "
                                 f"the gain vector is {self.vector.controller}'s")
 
@@ -300,82 +302,151 @@ def tune(config: TuneConfig, handle: batch.ExecutorHandle | Any, *,
         TuneError: ``resume`` without a matching checkpoint.
         KeyboardInterrupt: Ctrl-C; the last finished iteration is in the checkpoint.
     """
-    vec = config.vector
-    n_sc = len(config.scenarios)
-    names = config.names
-    elapsed_before = 0.0
-    runs = 0
-    default_cost = math.nan
-    default_breakdown: dict[str, float] = {}
-    best_breakdown: dict[str, float] = {}
-    if resume:
-        if checkpoint is None:
-            raise TuneError("--resume: no checkpoint file given")
-        doc = _read_checkpoint(checkpoint, config)
-        try:
-            pso = PSO.from_state_dict(doc["pso"])
-        except PSOError as exc:
-            raise TuneError(f"--resume: {checkpoint}: {exc}") from None
-        elapsed_before = float(doc["elapsed"])
-        runs = int(doc["runs"])
-        default_cost = float(doc["default_cost"])
-        default_breakdown = {k: float(v) for k, v in doc["default_breakdown"].items()}
-        best_breakdown = {k: float(v) for k, v in doc["best_breakdown"].items()}
-    else:
-        initial = vec.to_search(config.initial_gains())[None, :] \
-            if config.start_from_current else None
-        pso = PSO(vec.search_lb, vec.search_ub, config.particles, config.seed,
-                  initial=initial, **dict(config.pso_options))
-    t0 = time.perf_counter()
-    total = config.particles * n_sc
-    while pso.iteration < config.iterations:
-        z = pso.ask()
-        rows = [vec.to_gains(x) for x in vec.from_search(z)]
-        tasks = config.tasks(rows)
-        costs = np.zeros((config.particles, n_sc))
-        done = [0]
-        best_so_far = pso.gbest_cost
+    return tune_many([config], handle, checkpoints=[checkpoint], resume=resume,
+                     progress=progress, engine=engine, _strict_resume=True)[0]
 
-        def on_result(i: int, out: batch.RunOutcome, costs: np.ndarray = costs,
-                      done: list[int] = done, it: int = pso.iteration + 1,
-                      best_so_far: float = best_so_far) -> None:
+
+class _Tuner:
+    """One PSO of :func:`tune_many`: its swarm, counters and checkpoint."""
+
+    def __init__(self, config: TuneConfig, checkpoint: Path | None, resume: bool) -> None:
+        self.config = config
+        self.checkpoint = checkpoint
+        self.elapsed_before = 0.0
+        self.runs = 0
+        self.default_cost = math.nan
+        self.default_breakdown: dict[str, float] = {}
+        self.best_breakdown: dict[str, float] = {}
+        vec = config.vector
+        if resume:
+            if checkpoint is None:
+                raise TuneError("--resume: no checkpoint file given")
+            doc = _read_checkpoint(checkpoint, config)
+            try:
+                self.pso = PSO.from_state_dict(doc["pso"])
+            except PSOError as exc:
+                raise TuneError(f"--resume: {checkpoint}: {exc}") from None
+            self.elapsed_before = float(doc["elapsed"])
+            self.runs = int(doc["runs"])
+            self.default_cost = float(doc["default_cost"])
+            self.default_breakdown = {k: float(v) for k, v in doc["default_breakdown"].items()}
+            self.best_breakdown = {k: float(v) for k, v in doc["best_breakdown"].items()}
+        else:
+            initial = vec.to_search(config.initial_gains())[None, :] \
+                if config.start_from_current else None
+            self.pso = PSO(vec.search_lb, vec.search_ub, config.particles, config.seed,
+                           initial=initial, **dict(config.pso_options))
+
+    @property
+    def done(self) -> bool:
+        return self.pso.iteration >= self.config.iterations
+
+    def ask(self) -> list[batch.RunTask]:
+        vec = self.config.vector
+        rows = [vec.to_gains(x) for x in vec.from_search(self.pso.ask())]
+        return self.config.tasks(rows)
+
+    def tell(self, outcomes: Sequence[batch.RunOutcome], elapsed: float) -> None:
+        config = self.config
+        names = config.names
+        costs = np.zeros((config.particles, len(config.scenarios)))
+        for out in outcomes:
             p, s = out.tag
             costs[p, s] = config.cost(out)
+        self.runs += len(outcomes)
+        per_particle = costs.sum(axis=1)
+        pso = self.pso
+        before = pso.gbest_cost
+        pso.tell(per_particle)
+        if pso.iteration == 1 and config.start_from_current:
+            self.default_cost = float(per_particle[0])
+            self.default_breakdown = dict(zip(names, costs[0].tolist(), strict=True))
+        if pso.gbest_cost < before:
+            p = int(np.argmin(np.where(np.isnan(per_particle), np.inf, per_particle)))
+            self.best_breakdown = dict(zip(names, costs[p].tolist(), strict=True))
+        if self.checkpoint is not None:
+            _write_json_atomic(self.checkpoint, {
+                "version": CHECKPOINT_VERSION, "kind": "twmr-mj tune checkpoint",
+                "fingerprint": config.fingerprint(), "pso": pso.state_dict(),
+                "elapsed": self.elapsed_before + elapsed, "runs": self.runs,
+                "default_cost": self.default_cost, "default_breakdown": self.default_breakdown,
+                "best_breakdown": self.best_breakdown})
+
+    def result(self, elapsed: float) -> TuneResult:
+        vec = self.config.vector
+        res = self.pso.result()
+        x = vec.from_search(res.x)
+        return TuneResult(
+            config=self.config, gains=vec.to_gains(x), x=x.tolist(), best_cost=res.cost,
+            best_breakdown=self.best_breakdown, default_cost=self.default_cost,
+            default_breakdown=self.default_breakdown, history=res.history,
+            mean_history=res.mean_history, runs=self.runs,
+            elapsed=self.elapsed_before + elapsed)
+
+
+def tune_many(configs: Sequence[TuneConfig], handle: batch.ExecutorHandle | Any, *,
+              checkpoints: Sequence[Path | None] | None = None, resume: bool = False,
+              progress: Progress | None = None, engine: str = "batch",
+              _strict_resume: bool = False) -> list[TuneResult]:
+    """Several independent PSOs stepped together: each round asks every unfinished swarm for
+    its next iteration and runs all their runs in one batch (so the batch engine gets large
+    lockstep chunks), then tells each swarm its costs. Each result is exactly the one
+    :func:`tune` gives for that config alone (a swarm's draws come from its own Generator).
+
+    Args:
+        configs: the tunes.
+        handle: executor.
+        checkpoints: one JSON path (or None) per config.
+        resume: continue each tune whose checkpoint exists from it (the others start).
+        progress: event callback (see :data:`Progress`); with several configs, ``iteration``
+            is the round and ``best`` / ``mean`` are the first unfinished config's.
+        engine: ``batch`` or ``pool``.
+
+    Returns:
+        One result per config. Each ``elapsed`` is the wall time of the whole joint run.
+    """
+    if checkpoints is None:
+        checkpoints = [None] * len(configs)
+    if len(checkpoints) != len(configs):
+        raise TuneError("tune_many: one checkpoint (or None) per config")
+    tuners = [_Tuner(c, ck, resume and (_strict_resume or (ck is not None and ck.is_file())))
+              for c, ck in zip(configs, checkpoints, strict=True)]
+    t0 = time.perf_counter()
+    while True:
+        active = [t for t in tuners if not t.done]
+        if not active:
+            break
+        spans: list[tuple[int, int]] = []
+        tasks: list[batch.RunTask] = []
+        for t in active:
+            own = t.ask()
+            spans.append((len(tasks), len(tasks) + len(own)))
+            tasks.extend(own)
+        total = len(tasks)
+        done = [0]
+        lead = active[0]
+        it = lead.pso.iteration + 1
+        best_so_far = lead.pso.gbest_cost
+
+        def on_result(i: int, out: batch.RunOutcome, done: list[int] = done, it: int = it,
+                      total: int = total, best_so_far: float = best_so_far) -> None:
             done[0] += 1
             if progress is not None:
                 progress("run", {"iteration": it, "done": done[0], "total": total,
                                  "best": best_so_far})
 
-        batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result)
-        runs += len(tasks)
-        per_particle = costs.sum(axis=1)
-        before = pso.gbest_cost
-        pso.tell(per_particle)
-        if pso.iteration == 1 and config.start_from_current:
-            default_cost = float(per_particle[0])
-            default_breakdown = dict(zip(names, costs[0].tolist(), strict=True))
-        if pso.gbest_cost < before:
-            p = int(np.argmin(np.where(np.isnan(per_particle), np.inf, per_particle)))
-            best_breakdown = dict(zip(names, costs[p].tolist(), strict=True))
-        elapsed = elapsed_before + time.perf_counter() - t0
-        if checkpoint is not None:
-            _write_json_atomic(checkpoint, {
-                "version": CHECKPOINT_VERSION, "kind": "twmr-mj tune checkpoint",
-                "fingerprint": config.fingerprint(), "pso": pso.state_dict(),
-                "elapsed": elapsed, "runs": runs, "default_cost": default_cost,
-                "default_breakdown": default_breakdown, "best_breakdown": best_breakdown})
+        outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result)
+        elapsed = time.perf_counter() - t0
+        for t, (a, b) in zip(active, spans, strict=True):
+            t.tell(outs[a:b], elapsed)
         if progress is not None:
-            progress("iteration", {"iteration": pso.iteration, "iterations": config.iterations,
-                                   "best": pso.gbest_cost, "mean": pso.mean_history[-1],
-                                   "elapsed": elapsed})
-    res = pso.result()
-    x = vec.from_search(res.x)
-    return TuneResult(
-        config=config, gains=vec.to_gains(x), x=x.tolist(), best_cost=res.cost,
-        best_breakdown=best_breakdown, default_cost=default_cost,
-        default_breakdown=default_breakdown, history=res.history,
-        mean_history=res.mean_history, runs=runs,
-        elapsed=elapsed_before + time.perf_counter() - t0)
+            progress("iteration", {"iteration": lead.pso.iteration,
+                                   "iterations": lead.config.iterations,
+                                   "best": lead.pso.gbest_cost,
+                                   "mean": lead.pso.mean_history[-1],
+                                   "elapsed": lead.elapsed_before + elapsed})
+    elapsed = time.perf_counter() - t0
+    return [t.result(elapsed) for t in tuners]
 
 
 def source_hash() -> str:
