@@ -273,7 +273,8 @@ def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None
     if lost:
         ax.text(0.01, 0.01, "every run failed, not shown: " + ", ".join(lost),
                 transform=ax.transAxes, fontsize=7, color="crimson", va="bottom", wrap=True)
-    ax.legend(loc="best", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
