@@ -27,6 +27,8 @@ class StudyExperiment:
         title: one line for the report.
         where: where the thesis shows it.
         thesis: key of ``twmr_mj.reproduce.THESIS`` with the thesis's numbers, if any.
+        claim: what the thesis claims of BSMC vs BFSMC here when it has no table ("" when it
+            shows BFSMC ahead in figures; a sentence when it makes no such claim).
     """
 
     name: str
@@ -35,6 +37,7 @@ class StudyExperiment:
     title: str = ""
     where: str = ""
     thesis: str | None = None
+    claim: str = ""
 
 
 NOMINAL = ("circle", "infinity", "spiral", "square", "stair")
@@ -53,6 +56,9 @@ REJECTABLE_DISTURBANCE = (
     "disturbances.torque.step=0.375", "disturbances.torque.sine_amplitude=0.125",
     "plant_change={m = 12.5, I = 6.25}")
 
+_ONLY_BSMC = ("The thesis runs only BSMC under this noise (its claim is the EKF's, checked under "
+              "circle_noise_raw)")
+
 _ALL: tuple[StudyExperiment, ...] = (
     StudyExperiment("circle", "circle", (), "Circle, nominal", "Table 5.1", "circle"),
     StudyExperiment("infinity", "infinity", (), "Infinity, nominal (eq 5.1 at rate 0.25)",
@@ -70,15 +76,18 @@ _ALL: tuple[StudyExperiment, ...] = (
     StudyExperiment("circle_friction", "circle_friction", (),
                     "Circle, wheel friction 0.1 / 0.09 N m", "Table 5.4", "circle_friction"),
     StudyExperiment("circle_noise_ekf", "circle_noise_ekf", (),
-                    "Circle, pose noise 4e-6 @ 1 ms, EKF", "figures 5.31-5.36"),
+                    "Circle, pose noise 4e-6 @ 1 ms, EKF", "figures 5.31-5.36", None,
+                    _ONLY_BSMC),
     StudyExperiment("circle_noise_raw", "circle_noise_raw", (),
-                    "Circle, pose noise 4e-6 @ 1 ms, raw measurement", "figures 5.31-5.35"),
+                    "Circle, pose noise 4e-6 @ 1 ms, raw measurement", "figures 5.31-5.35",
+                    None, _ONLY_BSMC),
     StudyExperiment("square_position_disturbance", "square_position_disturbance", (),
                     "Square, eq 5.5 as a 0.1 N force", "figures 5.43-5.44"),
     StudyExperiment("square_slip", "square_slip", (), "Square, eq 5.5 as a kinematic slip",
                     "figures 5.43-5.44 (eq 5.5 as the thesis meant it)"),
     StudyExperiment("square_shove", "square_shove", (),
-                    "Square, a lateral shove above the friction limit", "(not in the thesis)"),
+                    "Square, a lateral shove above the friction limit", "not in the thesis", None,
+                    "Not in the thesis (a physical counterpart of eq 5.5)"),
 )
 
 EXPERIMENTS: dict[str, StudyExperiment] = {e.name: e for e in _ALL}

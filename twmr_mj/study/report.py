@@ -123,9 +123,13 @@ def what_holds(result: StudyResult, protocol: str, experiment: str) -> str:
         th = THESIS[e.thesis]
         imp = improvement(th["bsmc"][1], th["bfsmc"][1])
         claim = f"The thesis ({e.where}) has BFSMC's IAE {imp:.0f} % below BSMC's"
+    elif e.claim:
+        claim = e.claim
     else:
         claim = f"The thesis ({e.where}) shows BFSMC ahead in figures only"
-    if s.verdict == BETTER["bfsmc"]:
+    if e.claim:
+        holds = "the thesis makes no BSMC-vs-BFSMC claim to check"
+    elif s.verdict == BETTER["bfsmc"]:
         holds = "the direction holds"
         if e.thesis and e.thesis in THESIS and -100 * s.rel_diff < 0.5 * imp:
             holds += ", the size does not (less than half the thesis's)"
@@ -311,11 +315,11 @@ def _dt_section(result: StudyResult) -> list[str]:
         odt[d.metric] = odt.get(d.metric, 0) + (d.scaling == "O(dt)")
     ok = [m for m, v in conv.items() if all(v)]
     not_ok = [m for m, v in conv.items() if not all(v)]
-    floor = [m for m, k in odt.items() if k > len(conv[m]) / 2]
-    md += ["", f"Converged in every experiment and controller: {', '.join(ok) or 'none'}. "
-           f"Not converged somewhere: {', '.join(not_ok) or 'none'}. "
-           f"Scaling like O(dt) in most rows (an O(dt) floor, the left-rectangle quadrature and "
-           f"the zero-order hold): {', '.join(floor) or 'none'}.", ""]
+    floor = [f"{m} ({odt[m]} of {len(conv[m])} rows)" for m in conv if odt.get(m)]
+    md += ["", f"Converged (under 2 % from 1 to 0.5 ms) in every experiment and controller: "
+           f"{', '.join(ok) or 'none'}. Not converged somewhere: {', '.join(not_ok) or 'none'}. "
+           f"Scaling like O(dt), an O(dt) floor from the sampled control (zero-order hold) and "
+           f"the left-rectangle quadrature: {', '.join(floor) or 'none'}.", ""]
     return md
 
 
