@@ -95,3 +95,12 @@ def test_batch_engine_gives_the_pool_outcomes() -> None:
     for a, b in zip(got, ref, strict=True):
         assert a.completed == b.completed
         assert a.metrics == pytest.approx(b.metrics, rel=1e-9, abs=1e-12, nan_ok=True)
+
+
+def test_study_without_pareto_and_discretisation(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["study", "circle", "--quick", "--set", "duration=1", "--out",
+                 str(tmp_path / "s"), "--json", "--no-pareto", "--no-discretisation",
+                 "--engine", "pool", "--workers", "1"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["runs"] == 12 and doc["pareto"] == [] == doc["discretisation"]

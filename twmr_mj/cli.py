@@ -737,7 +737,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
         n_offsets=args.offsets if args.offsets is not None else quick or 16,
         n_seeds=args.seeds if args.seeds is not None else quick or 5,
         seed=args.seed, confidence=args.confidence, overrides=tuple(args.set),
-        quick=args.quick, outer_from=args.outer_from)
+        quick=args.quick, outer_from=args.outer_from, pareto=not args.no_pareto,
+        discretisation=not args.no_discretisation)
     # --retune (the tuning protocol; not built here): tune first, then hand the gains to the
     # evaluation as StudyConfig(gains_override={trajectory: {controller: gain tables}}).
     try:
@@ -803,6 +804,10 @@ def _add_study_command(sub: Any) -> None:
     st.add_argument("--quick", action="store_true",
                     help="smoke test: 4 s runs, 2 offsets x 2 seeds, small Pareto and "
                          "discretisation sets")
+    st.add_argument("--no-pareto", action="store_true",
+                    help="leave out the switching-gain sweep (Pareto figures)")
+    st.add_argument("--no-discretisation", action="store_true",
+                    help="leave out the 2 / 1 / 0.5 ms control-period runs")
     _add_batch_options_no_duration(st)
     st.set_defaults(func=_cmd_study)
 
