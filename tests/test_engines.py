@@ -54,6 +54,19 @@ def test_chunks_cover_every_task_once() -> None:
     assert batch.chunks(0, 2) == []
 
 
+def test_weighted_chunks_balance_the_work() -> None:
+    """288 runs of 30 s and 72 of 50 s (the outer tunes of five trajectories): two chunks of
+    equal simulated time, not of equal count; every task once, in order."""
+    w = [30.0] * 288 + [50.0] * 72
+    spans = batch.weighted_chunks(w, 2)
+    assert spans[0][0] == 0 and spans[-1][1] == len(w) and len(spans) == 2
+    loads = [sum(w[a:b]) for a, b in spans]
+    assert abs(loads[0] - loads[1]) <= 50.0
+    spans = batch.weighted_chunks([1.0] * 2040, 2, 256)
+    assert len(spans) == 8 and max(b - a for a, b in spans) <= 256
+    assert batch.weighted_chunks([100.0, 1.0, 1.0], 2) == [(0, 1), (1, 3)]
+
+
 def test_engines_agree_on_one_and_two_workers() -> None:
     tasks = _tasks()
     serial = [batch.run_task(t) for t in tasks]

@@ -83,8 +83,6 @@ def _argparse_code(argv: list[str]) -> int:
 def test_batch_engine_gives_the_pool_outcomes() -> None:
     from twmr_mj.study import core, runner
 
-    if not runner.batch_engine_available():
-        pytest.skip("twmr_mj.lockstep not here")
     plan = core.plan_study(core.StudyConfig(("circle",), ("shared",), 2, 2, quick=True,
                                             overrides=("duration=1",), pareto=False,
                                             discretisation=False))

@@ -7,12 +7,23 @@ times ``Batch.step`` alone on the same model (no Python control) and a bare sing
 relative to bare mj_step (issue 11's target: <= 1.3 at nsim >= 128 on one core).
 
     .venv/bin/python tools/bench_batch.py [--duration 2] [--nthread 1] [--nsim 1 32 128 512]
+        [--end-to-end] [--memory]
+
+``--end-to-end`` adds, on 2 workers: the 30 x 30 PSO tune of the circle (BFSMC, 900 runs of
+30 s) on the batch engine and on the per-run process pool, and a 1,000-draw Monte Carlo sweep
+of the spiral (both controllers, 2,000 runs) on the batch engine, each as a ratio to the
+physics floor measured in the same run (900 x 30,000 bare mj_steps over 2 cores). Targets
+(issue 11): tune <= 100 s, sweep <= 180 s. ``--memory`` runs 10,000 short runs through the
+engine in chunks and prints the process's resident memory every 1,000 runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
 import time
+from pathlib import Path
 
 import mujoco
 from mujoco.batch import Batch
@@ -56,12 +67,76 @@ def engine(nsim: int, duration: float, nthread: int) -> float:
     return wall / (nsim * round(duration / scs[0].control_dt))
 
 
+def _rss_mb() -> float:
+    with open("/proc/self/status", encoding="ascii") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def memory(n_runs: int = 10_000, chunk: int = 256) -> None:
+    """Resident memory of this process while n_runs 0.2 s runs go through the engine."""
+    from twmr_mj.lockstep import run_tasks
+    from twmr_mj.tuning.batch import RunTask
+
+    base = scenario.load("circle", ["duration=0.2"]).as_dict()
+    print(f"\nmemory: {n_runs:,} runs of 0.2 s in chunks of {chunk}")
+    done, first = 0, None
+    while done < n_runs:
+        tasks = []
+        for i in range(done, min(done + chunk, n_runs)):
+            d = dict(base)
+            d["seed"] = i
+            tasks.append(RunTask(d, None, i))
+        run_tasks(tasks)
+        done += len(tasks)
+        if done % 1024 < chunk or done == n_runs:
+            rss = _rss_mb()
+            first = first or rss
+            print(f"  {done:>6,} runs: VmRSS {rss:7.1f} MB ({rss - first:+.1f} MB)")
+
+
+def end_to_end(mj: float, workers: int = 2) -> None:
+    """The 30 x 30 tune on both engines and the 1,000-draw sweep, against the physics floor."""
+    from twmr_mj.tuning import batch, gains, sweep, tune
+
+    base = scenario.load("circle", ["controller=bfsmc"]).as_dict()
+    vec = gains.gain_vector("bfsmc")
+    floor = 900 * 30_000 * mj / workers
+    print(f"\nphysics floor of 900 runs of 30 s on {workers} cores: {floor:.1f} s "
+          f"(bare mj_step {mj * 1e6:.2f} us)")
+    walls = {}
+    for engine_name in ("batch", "pool"):
+        config = tune.TuneConfig((base,), vec, particles=30, iterations=30, seed=0)
+        t0 = time.perf_counter()
+        with batch.open_executor(workers) as handle, tempfile.TemporaryDirectory() as tmp:
+            res = tune.tune(config, handle, checkpoint=Path(tmp) / "ck.json", engine=engine_name)
+        walls[engine_name] = time.perf_counter() - t0
+        print(f"tune 30 x 30 on {engine_name:>5}: {walls[engine_name]:7.1f} s = "
+              f"{walls[engine_name] / floor:.2f}x the floor; best {res.best_cost:.6g}")
+    print(f"batch engine / pool: {walls['batch'] / walls['pool']:.2f}; target <= 100 s: "
+          f"{'PASS' if walls['batch'] <= 100 else 'FAIL'}")
+    spiral = scenario.load("spiral").as_dict()
+    bases = sweep.bases_for(spiral, ["bsmc", "bfsmc"])
+    floor_sw = 2000 * round(spiral["duration"] / 0.001) * mj / workers
+    t0 = time.perf_counter()
+    with batch.open_executor(workers) as handle:
+        sweep.run_sweep(bases, 1000, 0, handle, engine="batch")
+    wall = time.perf_counter() - t0
+    print(f"sweep spiral -n 1000 (2,000 runs) on batch: {wall:.1f} s = {wall / floor_sw:.2f}x "
+          f"its floor {floor_sw:.1f} s; target <= 180 s: {'PASS' if wall <= 180 else 'FAIL'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     ap.add_argument("--nthread", type=int, default=1)
     ap.add_argument("--nsim", type=int, nargs="+", default=[1, 32, 128, 512])
+    ap.add_argument("--end-to-end", action="store_true")
+    ap.add_argument("--memory", action="store_true")
     args = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.2f}")
     steps = round(args.duration / 0.001)
     mj = bare_mj_step(20_000)
     print(f"bare mj_step: {mj * 1e6:.2f} us/step = {1 / mj:,.0f} robot-steps/s "
@@ -73,6 +148,10 @@ def main() -> None:
         en = engine(n, args.duration, args.nthread)
         print(f"{n:>5} {1 / en:>15,.0f} {1 / bs:>19,.0f} {en / bs:>13.2f} {en / mj:>22.2f} "
               f"{bs / mj:>26.2f}")
+    if args.memory:
+        memory()
+    if args.end_to_end:
+        end_to_end(mj)
 
 
 if __name__ == "__main__":

@@ -747,7 +747,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
         if out.exists() and not args.force:
             raise UsageError(f"--out {args.out}: the study folder exists; use --force to "
                              "write into it")
-        engine = args.engine or ("batch" if runner.batch_engine_available() else "pool")
+        engine = args.engine or "batch"
         pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine)
     except (study.StudyError, BatchError, ValueError) as exc:
         if isinstance(exc, ScenarioError):
@@ -797,10 +797,9 @@ def _add_study_command(sub: Any) -> None:
     st.add_argument("--outer-from", choices=("auto", "bsmc", "bfsmc"), default="auto",
                     help="shared protocol: whose outer gains (default: the trajectory's "
                          "_outer.toml, else BSMC's file)")
-    st.add_argument("--engine", choices=("pool", "batch"),
-                    help="chunks of runs in lockstep on the batched engine (batch, the default "
-                         "where twmr_mj.lockstep is installed: same outcomes, ~1.5x the runs/s "
-                         "measured) or one run per task (pool)")
+    st.add_argument("--engine", choices=("batch", "pool"), default="batch",
+                    help="batch (default): chunks of alike runs stepped in lockstep on "
+                         "mujoco.batch; pool: one run per worker task (same outcomes)")
     st.add_argument("--quick", action="store_true",
                     help="smoke test: 4 s runs, 2 offsets x 2 seeds, small Pareto and "
                          "discretisation sets")

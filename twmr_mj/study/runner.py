@@ -6,53 +6,28 @@ task in task order. Provided here:
 * :func:`serial_runner`: a plain loop in this process (tests, debugging).
 * :class:`PoolRunner`: the house's executor (``batch.open_executor``: a local process pool,
   or a Dask cluster with ``scheduler``), with a progress line of runs done / total and runs
-  per second. ``engine="batch"`` sends chunks of tasks to each worker, which runs a chunk on
-  the batched engine ``twmr_mj.lockstep.run_tasks`` (same outcomes as ``run_task``); it needs
-  that module (:func:`batch_engine_available`).
+  per second. ``engine="batch"`` (default) sends chunks of alike runs to each worker, which
+  steps a chunk in lockstep (``batch.map_outcomes``; the same outcomes as ``run_task``).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any, TextIO
+from typing import TextIO
 
 from twmr_mj.tuning import batch
 from twmr_mj.tuning.batch import RunOutcome, RunTask
 
-__all__ = ["ENGINES", "PoolRunner", "batch_engine_available", "serial_runner"]
+__all__ = ["ENGINES", "PoolRunner", "serial_runner"]
 
-ENGINES = ("pool", "batch")
-CHUNK = 256
-"""Tasks per chunk with ``engine="batch"`` (at most; fewer so that every worker gets one):
-the lockstep engine gains with the chunk's width, progress comes per chunk."""
+ENGINES = batch.ENGINES
 
 
 def serial_runner(tasks: Sequence[RunTask]) -> list[RunOutcome]:
     """Run every task here, one after the other."""
     return [batch.run_task(t) for t in tasks]
-
-
-def batch_engine_available() -> bool:
-    """Whether ``twmr_mj.lockstep`` (with ``run_tasks``) can be imported."""
-    if importlib.util.find_spec("twmr_mj.lockstep") is None:
-        return False
-    try:
-        from twmr_mj import lockstep
-    except ImportError:
-        return False
-    return hasattr(lockstep, "run_tasks")
-
-
-def run_chunk(chunk: Sequence[RunTask]) -> list[RunOutcome]:
-    """One worker's chunk on the batched engine (picklable, imported in the worker)."""
-    from twmr_mj import lockstep
-
-    batch._fixed_mmap_threshold()
-    out: list[RunOutcome] = lockstep.run_tasks(list(chunk), nthread=1)
-    return out
 
 
 class PoolRunner:
@@ -75,11 +50,7 @@ class PoolRunner:
     def __init__(self, workers: int | None = None, scheduler: str | None = None, *,
                  engine: str = "pool", label: str = "study", stream: TextIO | None = None,
                  quiet: bool = False) -> None:
-        if engine not in ENGINES:
-            raise batch.BatchError(f"--engine {engine}: expected one of {', '.join(ENGINES)}")
-        if engine == "batch" and not batch_engine_available():
-            raise batch.BatchError("--engine batch: twmr_mj.lockstep.run_tasks is not "
-                                   "available here; use --engine pool")
+        batch.check_engine(engine)
         if scheduler is None:
             batch.check_workers(workers)
         else:
@@ -132,15 +103,8 @@ class PoolRunner:
                 self._log(f"{self.label}: {done[0]}/{total} runs, {note}")
 
         try:
-            if self.engine == "pool":
-                out = batch.map_runs(self.handle, batch.run_task, tasks,
+            out = batch.map_outcomes(self.handle, tasks, engine=self.engine,
                                      on_result=lambda i, o: progress(1))
-            else:
-                n = max(1, min(CHUNK, -(-total // self.handle.workers)))
-                chunks = [list(tasks[i:i + n]) for i in range(0, total, n)]
-                res: list[Any] = batch.map_runs(self.handle, run_chunk, chunks,
-                                                on_result=lambda i, o: progress(len(o)))
-                out = [o for chunk in res for o in chunk]
         finally:
             bar.close()
         dt = time.perf_counter() - t0

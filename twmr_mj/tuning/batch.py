@@ -38,6 +38,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TextIO, TypeVar
 
+import numpy as np
+
 from twmr_mj.params import RobotParams
 
 __all__ = [
@@ -212,6 +214,40 @@ def chunks(n: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[tuple[int, 
     return out
 
 
+def weighted_chunks(weights: Sequence[float], workers: int, max_chunk: int = MAX_CHUNK
+                    ) -> list[tuple[int, int]]:
+    """Split tasks of the given weights (simulated steps) into contiguous chunks of about equal
+    total weight, as many as :func:`chunks` makes (at least one per worker, at most
+    ``max_chunk`` tasks each), so that no worker waits for another one's longer runs."""
+    n = len(weights)
+    k = len(chunks(n, workers, max_chunk))
+    if k <= 1:
+        return chunks(n, workers, max_chunk)
+    cum = np.cumsum(np.asarray(weights, dtype=float))
+    total = float(cum[-1])
+    spans, start = [], 0
+    for j in range(1, k + 1):
+        stop = n if j == k else int(np.searchsorted(cum, total * j / k, side="left")) + 1
+        stop = max(start + 1, min(stop, n - (k - j), start + max_chunk))
+        if j == k:
+            stop = n
+        spans.append((start, stop))
+        start = stop
+    # the last chunk may exceed max_chunk when the weights are very uneven: split it
+    out: list[tuple[int, int]] = []
+    for a, b in spans:
+        while b - a > max_chunk:
+            out.append((a, a + max_chunk))
+            a += max_chunk
+        out.append((a, b))
+    return out
+
+
+def _steps(task: RunTask) -> float:
+    sc = task.scenario
+    return float(sc.get("duration", 1.0)) / float(sc.get("timing", {}).get("control_dt", 1.0))
+
+
 def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask], *,
                  engine: str = "batch",
                  on_result: Callable[[int, RunOutcome], None] | None = None,
@@ -229,7 +265,7 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
     # Chunks of alike runs: the engine steps each (controller, reference) group of a chunk as
     # one slice, so its Python cost per step grows with the number of groups in a chunk.
     order = sorted(range(len(tasks)), key=lambda i: _group_key(tasks[i]))
-    spans = chunks(len(tasks), workers, max_chunk)
+    spans = weighted_chunks([_steps(tasks[i]) for i in order], workers, max_chunk)
     parts = [[tasks[i] for i in order[a:b]] for a, b in spans]
 
     def chunk_done(j: int, outs: list[RunOutcome]) -> None:
