@@ -102,3 +102,26 @@ def test_study_without_pareto_and_discretisation(tmp_path: Path,
                  "--engine", "pool", "--workers", "1"])
     doc = json.loads(capsys.readouterr().out)
     assert code == 0 and doc["runs"] == 12 and doc["pareto"] == [] == doc["discretisation"]
+
+
+def test_retune_then_evaluate_with_the_retuned_gains(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """`study --retune` runs the tuning protocol (tiny budget with --quick) into OUT/tuned/ and
+    the evaluation's scenarios carry exactly those gains: one backstepping table for both."""
+    import tomllib
+
+    out = tmp_path / "s"
+    code = main(["study", "circle", "--quick", "--retune", "--set", "duration=0.5", "--out",
+                 str(out), "--json", "--no-pareto", "--no-discretisation", "--workers", "2"])
+    assert code == 0
+    json.loads(capsys.readouterr().out)
+    tuned = {c: tomllib.loads((out / "tuned" / f"circle_{c}.toml").read_text())["gains"]
+             for c in ("bsmc", "bfsmc", "outer")}
+    assert tuned["bsmc"]["backstepping"] == tuned["bfsmc"]["backstepping"] == \
+        tuned["outer"]["backstepping"]
+    assert "retuned in this study" in (out / "report.md").read_text()
+    import csv
+
+    with (out / "runs.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows and {r["tag"].split("/")[-1] for r in rows} == {"bsmc", "bfsmc"}

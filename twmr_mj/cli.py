@@ -739,8 +739,6 @@ def _cmd_study(args: argparse.Namespace) -> int:
         seed=args.seed, confidence=args.confidence, overrides=tuple(args.set),
         quick=args.quick, outer_from=args.outer_from, pareto=not args.no_pareto,
         discretisation=not args.no_discretisation)
-    # --retune (the tuning protocol; not built here): tune first, then hand the gains to the
-    # evaluation as StudyConfig(gains_override={trajectory: {controller: gain tables}}).
     try:
         plan = study.plan_study(config)
         out = _writable_dir(args.out, "--out")
@@ -755,6 +753,9 @@ def _cmd_study(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     try:
         with pool:
+            if args.retune:
+                config = _retune_for_study(config, pool, out, engine)
+                plan = study.plan_study(config)
             result = study.run_study(config, pool, plan=plan, runner_name=pool.description)
     except BatchError as exc:
         raise UsageError(str(exc)) from None
@@ -773,6 +774,43 @@ def _cmd_study(args: argparse.Namespace) -> int:
     print(f"wrote {', '.join(str(p) for p in written)} ({len(result.outcomes)} runs in "
           f"{result.elapsed:.0f} s)", file=sys.stderr)
     return 0
+
+
+def _retune_for_study(config: Any, pool: Any, out: Path, engine: str) -> Any:
+    """``study --retune``: the shared-outer-loop tuning protocol (twmr_mj.tuning.protocol) on
+    the trajectories of the study's experiments, gains files written to OUT/tuned/, and the
+    evaluation run with them (StudyConfig.gains_override)."""
+    import dataclasses
+
+    from twmr_mj.study import experiments as exps
+    from twmr_mj.tuning import protocol
+
+    names = sorted({scenario_mod.load(exps.get(n).scenario).trajectory
+                    for n in config.validate().experiments} & set(protocol.NOMINAL))
+    tuned = out / "tuned"
+    print(f"retune: {', '.join(names)} (checkpoints in {tuned / 'work'}; a stopped retune "
+          "continues from them)", file=sys.stderr)
+    overrides = [f"duration={_study_quick_duration()}"] if config.quick else []
+    results = protocol.retune(names, pool.handle, engine=engine, workdir=tuned / "work",
+                              log=lambda text: print(f"retune: {text}", file=sys.stderr),
+                              overrides=[*overrides, *config.overrides],
+                              evals_per_dim=2 if config.quick else protocol.EVALS_PER_DIM)
+    override: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
+    for name, r in results.items():
+        protocol.write_protocol_files(r, tuned, "twmr-mj " + " ".join(sys.argv[1:]))
+        shared = r.outer_best.gains["backstepping"]
+        override[name] = {c: {"backstepping": dict(shared), c: r.inner_best(c).gains[c]}
+                          for c in r.inner}
+    print(f"retune: wrote {tuned}/*.toml in {max(r.elapsed for r in results.values()):.0f} s; "
+          "the evaluation uses them (copy them to scenarios/tuned/ to make them the default)",
+          file=sys.stderr)
+    return dataclasses.replace(config, gains_override=override)
+
+
+def _study_quick_duration() -> float:
+    from twmr_mj.study.core import QUICK_DURATION
+
+    return QUICK_DURATION
 
 
 def _add_study_command(sub: Any) -> None:
@@ -797,6 +835,10 @@ def _add_study_command(sub: Any) -> None:
     st.add_argument("--outer-from", choices=("auto", "bsmc", "bfsmc"), default="auto",
                     help="shared protocol: whose outer gains (default: the trajectory's "
                          "_outer.toml, else BSMC's file)")
+    st.add_argument("--retune", action="store_true",
+                    help="first redo the tuning (shared outer loop, inner loops behind it, 3 "
+                         "PSO seeds; twmr_mj.tuning.protocol) into OUT/tuned/, then evaluate "
+                         "with those gains (about an hour on 2 cores; --quick: a minute)")
     st.add_argument("--engine", choices=("batch", "pool"), default="batch",
                     help="batch (default): chunks of alike runs stepped in lockstep on "
                          "mujoco.batch; pool: one run per worker task (same outcomes)")

@@ -14,8 +14,9 @@ Protocols (where the outer loop's backstepping gains k1, k2, k3 come from):
   ``[gains.backstepping]`` if that file exists, else the BSMC gains file's backstepping table
   (``outer_from="bfsmc"`` takes the BFSMC file's instead: swapping must not flip a verdict).
   The inner gains are each controller's tuned file's (the scenario's ``[gains_file]``).
-* ``thesis``: each controller with its own tuned file's outer loop (what ``scenario.load``
-  does): the thesis's protocol, reported separately and labelled as such.
+* ``thesis``: each controller with its own outer loop, tuned jointly with its inner loop (the
+  first round's tunes, kept in ``scenarios/tuned/own_outer/``; the scenario's own gains file
+  where there is none): the thesis's protocol, reported separately and labelled as such.
 
 A run *fails* (:func:`failure`) if it stopped early, was saturated for more than half its
 duration, or its steady-state peak error exceeds :data:`SS_MAX_BOUND`. Failed pairs are left
@@ -30,6 +31,7 @@ import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -89,6 +91,8 @@ CONTROL_PERIODS = (0.002, 0.001, 0.0005)
 DT_PHYSICS = 0.0005
 """Physics step of the discretisation runs [s]: fixed at the finest control period, so that
 only the control period changes (control_dt = h is an integer multiple 4, 2, 1 of it)."""
+OWN_OUTER_DIR = scenario.SCENARIO_DIR / "tuned" / "own_outer"
+"""The first round's tunes: each controller's whole vector (outer + inner) on one run."""
 QUICK_DURATION = 4.0
 """Run length of ``--quick`` [s]."""
 
@@ -197,10 +201,20 @@ def base_scenario(experiment: exps.StudyExperiment, protocol: str, controller: s
         data["gains"]["backstepping"] = gains
     else:
         where = _scenario_doc(experiment.scenario).get("gains_file", {}).get(controller)
-        src = f"each controller's own gains file ({where})" if where else "the scenario's"
+        own = OWN_OUTER_DIR / Path(where).name if where else None
+        if own is not None and own.is_file():
+            doc = tomllib.loads(own.read_text(encoding="utf-8"))
+            for table in ("backstepping", controller):
+                data["gains"][table] = {k: float(v) for k, v in doc["gains"][table].items()}
+            src = f"each controller's own first-round tune (tuned/own_outer/{own.name})"
+        else:
+            src = (f"each controller's own gains file ({where})" if where
+                   else "the scenario's")
     extra = (config.gains_override or {}).get(data["trajectory"], {}).get(controller)
     for table, values in (extra or {}).items():
         data["gains"].setdefault(table, {}).update({k: float(v) for k, v in values.items()})
+    if extra and "backstepping" in extra:
+        src = "retuned in this study (study --retune: OUT/tuned/, shared outer loop)"
     return data, src
 
 
