@@ -3,6 +3,7 @@ ours, figures, the README's headline table."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,38 +13,55 @@ import pytest
 from twmr_mj import reproduce, scenario
 
 
-def test_every_experiment_has_a_scenario_file() -> None:
-    names = set(scenario.list_scenarios())
-    for e in reproduce.EXPERIMENTS:
-        assert e.scenario in names
-    assert set(reproduce.NOISE) <= names
+def test_every_chapter_5_experiment_is_in_the_study() -> None:
+    """The experiments the report covers: every chapter-5 one, each an available study
+    experiment (a scenario file that exists), and the EKF figure's runs."""
+    names = reproduce.experiments()
+    for required in ("circle", "infinity", "spiral", "square", "stair", "infinity_disturbed",
+                     "circle_friction", "square_slip", "circle_noise_ekf", "circle_noise_raw"):
+        assert required in names
+    assert set(reproduce.EKF_CHECK) <= set(scenario.list_scenarios())
+    jobs = reproduce.jobs(["circle"])
+    assert {(j.controller, j.physics) for j in jobs if j.experiment == "circle"} == {
+        ("bsmc", "mujoco"), ("bfsmc", "mujoco"), ("bsmc", "analytic"), ("bfsmc", "analytic")}
 
 
 def test_improvement_is_eq_5_3() -> None:
     assert reproduce.improvement(1.19165e-2, 5.7238e-3) == pytest.approx(51.97, abs=0.01)
-    assert "not confirmed" in reproduce.verdict(1.0, 52.0)
-    assert "confirmed" in reproduce.verdict(50.0, 52.0)
-    assert reproduce.verdict(-8.0, None) == "BSMC better"
+    assert reproduce.improvement(0.2, 0.3) == pytest.approx(-50.0)
+    assert math.isnan(reproduce.improvement(0.0, 0.1))
 
 
 @pytest.mark.slow
 def test_reproduce_writes_the_report(tmp_path: Path) -> None:
+    """`reproduce --quick`: the study's verdicts in the headline (from intervals, not a band),
+    the thesis's numbers beside ours, a figure per experiment, the README table replaced."""
     readme = tmp_path / "README.md"
-    readme.write_text(f"intro\n{reproduce.README_BEGIN}\nold\n{reproduce.README_END}\nend\n")
-    out = subprocess.run([sys.executable, "-m", "twmr_mj.cli", "reproduce", "--out",
+    readme.write_text(f"intro\n{reproduce.README_BEGIN}\nOLD TABLE\n{reproduce.README_END}\nend\n")
+    out = subprocess.run([sys.executable, "-m", "twmr_mj.cli", "reproduce", "--quick", "--out",
                           str(tmp_path / "rep"), "--readme", str(readme)],
                          capture_output=True, text=True, timeout=900, check=False)
     assert out.returncode == 0, out.stderr
-    text = (tmp_path / "rep" / "report.md").read_text()
-    for e in reproduce.EXPERIMENTS:
-        assert f"## {e.title}" in text
-        assert (tmp_path / "rep" / f"{e.scenario}.png").read_bytes()[:4] == b"\x89PNG"
+    rep = tmp_path / "rep"
+    text = (rep / "report.md").read_text()
+    from twmr_mj.study import experiments as exps
+
+    for name in reproduce.experiments():
+        assert f"## {exps.EXPERIMENTS[name].title}" in text
+        assert (rep / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     assert "0.7606" in text and "0.3714" in text  # Table 5.3 and 5.4 values beside ours
-    assert "confirmed" in text
-    assert (tmp_path / "rep" / "chattering.png").exists()
-    assert (tmp_path / "rep" / "ekf.png").exists()
+    assert "95 % interval" in text and "within 5 %" not in text
+    assert (rep / "chattering.png").exists() and (rep / "ekf.png").exists()
+    assert (rep / "study" / "study.json").is_file() and (rep / "study" / "report.md").is_file()
     new = readme.read_text()
-    assert "old" not in new and "| Circle, nominal |" in new and new.endswith("end\n")
+    assert "OLD TABLE" not in new and "| Circle, nominal |" in new and new.endswith("end\n")
+    # each row's verdict cells are verdicts of the study, one per headline metric
+    row = next(line for line in new.splitlines() if line.startswith("| Circle, nominal |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    verdicts = cells[4:4 + len(reproduce.VERDICT_METRICS)]
+    assert all(v.split(" (")[0] in ("BFSMC better", "BSMC better", "no difference",
+                                    "both fail", "too few pairs") or "fails" in v
+               for v in verdicts)
     again = subprocess.run([sys.executable, "-m", "twmr_mj.cli", "reproduce", "--out",
                             str(tmp_path / "rep")], capture_output=True, text=True, timeout=60,
                            check=False)

@@ -253,8 +253,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             raise UsageError(f"--readme {args.readme}: no {reproduce.README_BEGIN} marker")
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: expected >= 1")
+    quick = 2 if args.quick else None
+    offsets = args.offsets if args.offsets is not None else quick or 16
+    seeds = args.seeds if args.seeds is not None else quick or 5
+    for flag, v in (("--offsets", offsets), ("--seeds", seeds)):
+        if v < 2:
+            raise UsageError(f"{flag} {v}: expected an integer >= 2")
+    overrides = ["duration=4"] if args.quick else []
     start = time.perf_counter()
-    path, table = reproduce.reproduce(out, workers=args.workers)
+    path, table = reproduce.reproduce(out, workers=args.workers, n_offsets=offsets,
+                                      n_seeds=seeds, seed=args.seed, engine=args.engine,
+                                      overrides=overrides)
     if readme is not None:
         reproduce.update_readme(readme, table)
     print(table)
@@ -903,6 +912,14 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--readme", metavar="PATH",
                      help="also rewrite the headline table between the reproduce markers")
     rep.add_argument("--force", action="store_true", help="replace an existing report")
+    rep.add_argument("--seed", type=int, default=0, help="seed of the study's draws (default 0)")
+    rep.add_argument("--offsets", type=int, help="initial offsets besides zero (default 16)")
+    rep.add_argument("--seeds", type=int, help="noise seeds per offset (default 5)")
+    rep.add_argument("--engine", choices=("batch", "pool"), default="batch",
+                     help="batch (default): lockstep chunks on mujoco.batch; pool: one run per "
+                          "task (same numbers)")
+    rep.add_argument("--quick", action="store_true",
+                     help="smoke test: 4 s runs, 2 offsets x 2 seeds")
     rep.set_defaults(func=_cmd_reproduce)
     _add_batch_commands(sub)
     _add_study_command(sub)

@@ -1,11 +1,19 @@
-"""``twmr-mj reproduce``: the thesis's chapter 5 on the physics engine, as a Markdown report.
+"""``twmr-mj reproduce``: the thesis's chapter 5 on the physics engine, rebuilt on the study.
 
-Every experiment of chapter 5 is a scenario file in ``scenarios/``. Each is run with BSMC and
-BFSMC on the MuJoCo robot (DC motors, supply limit, contact) and on the thesis-style analytic
-plant (eq 3.35-3.38, ideal torques, no limits: how the thesis simulated), so the report shows
-what the physics engine changes. Tables put our numbers beside the thesis's (Tables 5.1-5.4)
-with the improvement of eq 5.3, and say in words where the result confirms the thesis and where
-it does not. Runs are independent and go through a process pool.
+Every chapter-5 experiment is a study experiment (``twmr_mj.study.experiments``: a scenario
+file plus overrides). The verdicts come from the comparison study (``twmr_mj.study``): both
+inner loops behind one shared outer loop, on the same draws (the zero offset plus a Latin
+hypercube of initial offsets, each with several noise seeds), the mean paired difference
+BFSMC - BSMC with a 95 % interval, failures flagged and never ranked, reaching phase and steady
+state apart. The thesis's own numbers (Tables 5.1-5.4) stay beside ours, with a sentence per
+experiment on what holds.
+
+Beside the statistics, one example run per experiment and controller from the scenario's own
+start offset, on the MuJoCo robot and on the thesis-style analytic plant (eq 3.35-3.38, ideal
+torques, no limits: how the thesis simulated), gives the figures (x-y path, error, torques) and
+a one-run row for the analytic plant, labelled as one run.
+
+Files: ``report.md`` and its figures, and the study's own report, JSON and CSV in ``study/``.
 """
 
 from __future__ import annotations
@@ -13,7 +21,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,49 +41,41 @@ THESIS: dict[str, dict[str, Triple]] = {
     "infinity_disturbed": {"bsmc": (7.129, 0.7606, 2.861e-2), "bfsmc": (1.439, 0.1353, 5.685e-4)},
     "circle_friction": {"bsmc": (5.879, 0.3714, 1.853e-3), "bfsmc": (1.676, 0.1073, 1.861e-4)},
 }
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """One row of the report: a scenario and where the thesis shows it."""
-
-    scenario: str
-    title: str
-    where: str
-
-
-EXPERIMENTS = (
-    Experiment("circle", "Circle, nominal", "Table 5.1, figures 5.1-5.6"),
-    Experiment("infinity", "Infinity, nominal (eq 5.1 at rate 0.25)", "Table 5.1, fig 5.39"),
-    Experiment("spiral", "Spiral, nominal", "Table 5.1, figures 5.17-5.22, 5.40"),
-    Experiment("square", "Square, nominal", "figures 5.23-5.28"),
-    Experiment("stair", "Stair, nominal", "figures 5.13-5.16"),
-    Experiment("infinity_disturbed", "Infinity with eq 5.4 disturbance and m, I change",
-               "Table 5.3, figure 5.42"),
-    Experiment("square_slip", "Square with eq 5.5 position disturbance (kinematic slip)",
-               "figures 5.43-5.44"),
-    Experiment("circle_friction", "Circle with wheel friction 0.1 / 0.09 N m",
-               "Table 5.4, figure 5.45"),
-)
-NOISE = ("circle_noise_ekf", "circle_noise_raw", "circle_no_noise_ekf")
 PHYSICS = {"mujoco": ("voltage", "MuJoCo, DC motors"),
            "analytic": ("torque", "analytic thesis-style plant, ideal torques")}
 KEYS = ("itae", "iae", "ise")
+VERDICT_METRICS = (("iae", "IAE"), ("reach_iae", "reaching IAE"), ("ss_iae", "steady IAE"),
+                   ("chattering", "chattering"))
+"""The headline's verdict columns: whole-run IAE, reaching phase, steady state, chattering."""
+EKF_CHECK = ("circle_noise_ekf", "circle_no_noise_ekf")
+"""The example runs of the EKF figure (BSMC on the estimate, with and without pose noise)."""
+
+
+def improvement(bsmc: float, bfsmc: float) -> float:
+    """Eq 5.3: (P_BSMC - P_BFSMC) / P_BSMC x 100 [%]."""
+    return 100.0 * (bsmc - bfsmc) / bsmc if bsmc else math.nan
 
 
 @dataclass(frozen=True)
 class Job:
-    scenario: str
+    """One example run: a study experiment, a controller, a plant."""
+
+    experiment: str
     controller: str
     physics: str
 
 
 def run_job(job: Job) -> dict[str, Any]:
-    """One run (a pure function of the job): metrics, counts and a 10 ms trace."""
-    overrides = [f"controller={job.controller}"]
+    """One example run from the scenario's own start offset (a pure function of the job):
+    metrics, counts and a 10 ms trace."""
+    from twmr_mj.study import experiments as exps
+
+    e = exps.EXPERIMENTS[job.experiment] if job.experiment in exps.EXPERIMENTS else None
+    name = e.scenario if e is not None else job.experiment
+    overrides = [*(e.overrides if e is not None else ()), f"controller={job.controller}"]
     if job.physics == "analytic":  # the thesis's setting: ideal torques
         overrides.append(f'plant="{PHYSICS[job.physics][0]}"')
-    sc = scenario.load(job.scenario, overrides)
+    sc = scenario.load(name, overrides)
     try:
         result = loop.run(sc, trace_every=0.01, physics=job.physics)
         stop = ""
@@ -88,164 +88,231 @@ def run_job(job: Job) -> dict[str, Any]:
             "stop": stop}
 
 
-def jobs() -> list[Job]:
-    out = [Job(e.scenario, c, p) for e in EXPERIMENTS for p in PHYSICS for c in ("bsmc", "bfsmc")]
-    out += [Job(name, "bsmc", "mujoco") for name in NOISE]
+def experiments() -> list[str]:
+    """The chapter-5 experiments: every available study experiment."""
+    from twmr_mj.study import experiments as exps
+
+    return list(exps.available())
+
+
+def jobs(names: Sequence[str] | None = None) -> list[Job]:
+    """The example runs: every experiment x controller x plant, and the EKF figure's runs."""
+    names = list(names) if names is not None else experiments()
+    out = [Job(e, c, p) for e in names for p in PHYSICS for c in ("bsmc", "bfsmc")]
+    out += [Job(name, "bsmc", "mujoco") for name in EKF_CHECK
+            if Job(name, "bsmc", "mujoco") not in out]
     return out
 
 
-def improvement(bsmc: float, bfsmc: float) -> float:
-    """Eq 5.3: (P_BSMC - P_BFSMC) / P_BSMC x 100 [%]."""
-    return 100.0 * (bsmc - bfsmc) / bsmc if bsmc else math.nan
-
-
-def verdict(ours: float, thesis: float | None) -> str:
-    """Plain words on the IAE improvement of BFSMC over BSMC."""
-    if ours >= 5.0:
-        word = "BFSMC better"
-    elif ours <= -5.0:
-        word = "BSMC better"
-    else:
-        word = "no real difference (within 5 %)"
-    if thesis is None:
-        return word
-    return (f"{word}; the thesis's {thesis:.0f} % is "
-            f"{'confirmed' if ours >= 0.5 * thesis else 'not confirmed'}")
-
-
 def _fmt(v: float) -> str:
-    return f"{v:.4g}"
+    return f"{v:.4g}" if math.isfinite(v) else "-"
 
 
-def write_figures(results: dict[Job, dict[str, Any]], out: Path) -> dict[str, list[str]]:
-    """x-y paths, pose errors and torques per experiment; chattering (fig 5.38); EKF."""
-    import matplotlib
+def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
+                  ) -> dict[str, list[str]]:
+    """Per experiment: x-y paths, tracking error and both wheel torques of the example runs
+    on MuJoCo (BSMC solid, BFSMC dashed, start and end marked); chattering in steady state
+    (figure 5.38); the EKF figure."""
+    from twmr_mj.study.report import STYLE, _plt
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _plt()
     figs: dict[str, list[str]] = {}
-    for e in EXPERIMENTS:
-        names = []
-        tr = {c: results[Job(e.scenario, c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}
-        fig, ax = plt.subplots(1, 3, figsize=(15, 4.3))
-        ax[0].plot(tr["bsmc"]["x_r"], tr["bsmc"]["y_r"], "k--", lw=1.5, label="reference")
-        for c, col in (("bsmc", "C0"), ("bfsmc", "C1")):
-            t = tr[c]
-            ax[0].plot(t["x"], t["y"], col, lw=1, label=c.upper())
-            ax[1].plot(t["t"], t["e"], col, lw=1, label=c.upper())
-            ax[2].plot(t["t"], t["tau_r"], col, lw=0.8, label=f"{c.upper()} tau_R")
-        ax[0].set(xlabel="x [m]", ylabel="y [m]", title=f"{e.title}: x-y")
+    for e in names:
+        tr = {c: results[Job(e, c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}
+        if not all(tr.values()):
+            continue
+        fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
+        ref = tr["bsmc"]
+        ax[0].plot(ref["x_r"], ref["y_r"], color="0.6", lw=3, label="reference", zorder=1)
+        for c in ("bsmc", "bfsmc"):
+            t, st = tr[c], STYLE[c]
+            kw = {"color": st["color"], "linestyle": st["linestyle"], "label": st["label"]}
+            ax[0].plot(t["x"], t["y"], lw=1.2, zorder=2, **kw)
+            ax[0].plot(t["x"][0], t["y"][0], marker="o", color=st["color"], ms=6)
+            ax[0].plot(t["x"][-1], t["y"][-1], marker="s", color=st["color"], ms=6)
+            ax[1].semilogy(t["t"], np.maximum(t["e"], 1e-6), lw=1, **kw)
+            ax[2].plot(t["t"], t["tau_r"], lw=0.8, **{**kw, "label": f"{st['label']} tau_R"})
+            ax[2].plot(t["t"], t["tau_l"], lw=0.8, alpha=0.5,
+                       **{**kw, "label": f"{st['label']} tau_L"})
+        ax[0].set(xlabel="x [m]", ylabel="y [m]", title=f"{e}: x-y (o start, s end)")
         ax[0].axis("equal")
-        ax[0].legend(fontsize=8)
-        ax[1].set(xlabel="t [s]", ylabel="e [m]", title="tracking error", yscale="log")
-        ax[1].legend(fontsize=8)
-        ax[2].set(xlabel="t [s]", ylabel="tau_R [N m]", title="right wheel torque")
-        ax[2].legend(fontsize=8)
+        ax[1].set(xlabel="t [s]", ylabel="position error e [m]", title="tracking error")
+        ax[2].set(xlabel="t [s]", ylabel="wheel torque [N m]", title="wheel torques")
+        for a in ax:
+            a.legend(loc="best")
         fig.tight_layout()
-        name = f"{e.scenario}.png"
-        fig.savefig(out / name, dpi=100)
+        name = f"{e}.png"
+        fig.savefig(out / name, dpi=110)
         plt.close(fig)
-        names.append(name)
-        figs[e.scenario] = names
-    # figure 5.38: chattering on the circle, a 2 s window in steady state
-    fig, ax = plt.subplots(figsize=(9, 3.5))
-    for c, col in (("bsmc", "C0"), ("bfsmc", "C1")):
-        t = results[Job("circle", c, "mujoco")]["trace"]
-        window = (t["t"] >= 20) & (t["t"] <= 22)
-        ax.plot(t["t"][window], t["tau_r"][window], col, lw=1, label=f"{c.upper()} tau_R")
-    ax.set(xlabel="t [s]", ylabel="tau_R [N m]", title="circle: torque in steady state "
-           "(figure 5.38's comparison)")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "chattering.png", dpi=100)
-    plt.close(fig)
-    figs["chattering"] = ["chattering.png"]
-    # figures 5.29-5.34: EKF estimate vs truth vs measurement
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-    for i, name in enumerate(("circle_noise_ekf", "circle_no_noise_ekf")):
+        figs[e] = [name]
+    if "circle" in names:  # figure 5.38: chattering on the circle, 2 s of steady state
+        fig, ax = plt.subplots(figsize=(9, 3.6))
+        for c in ("bsmc", "bfsmc"):
+            t, st = results[Job("circle", c, "mujoco")]["trace"], STYLE[c]
+            window = (t["t"] >= 20) & (t["t"] <= 22)
+            ax.plot(t["t"][window], t["tau_r"][window], color=st["color"],
+                    linestyle=st["linestyle"], lw=1, label=f"{st['label']} tau_R")
+        ax.set(xlabel="t [s]", ylabel="tau_R [N m]",
+               title="circle: right wheel torque in steady state (figure 5.38's comparison)")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        fig.tight_layout()
+        fig.savefig(out / "chattering.png", dpi=110)
+        plt.close(fig)
+        figs["chattering"] = ["chattering.png"]
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
+    for i, name in enumerate(EKF_CHECK):
         t = results[Job(name, "bsmc", "mujoco")]["trace"]
         ax[i].plot(t["z_x"], t["z_y"], ".", ms=1, color="0.7", label="measurement")
         ax[i].plot(t["x"], t["y"], "k-", lw=1.5, label="truth")
-        ax[i].plot(t["x_hat"], t["y_hat"], "C3--", lw=1, label="EKF estimate")
+        ax[i].plot(t["x_hat"], t["y_hat"], "--", color="#c00000", lw=1, label="EKF estimate")
         ax[i].set(xlabel="x [m]", ylabel="y [m]", title=name)
         ax[i].axis("equal")
-        ax[i].legend(fontsize=8)
+        ax[i].legend(loc="upper right")
     fig.tight_layout()
-    fig.savefig(out / "ekf.png", dpi=100)
+    fig.savefig(out / "ekf.png", dpi=110)
     plt.close(fig)
     figs["ekf"] = ["ekf.png"]
     return figs
 
 
-def headline_table(results: dict[Job, dict[str, Any]]) -> str:
-    """The README's table: IAE of both controllers, ours (MuJoCo) vs the thesis."""
-    lines = ["| experiment | BSMC IAE | BFSMC IAE | improvement % | thesis BSMC IAE | "
-             "thesis BFSMC IAE | thesis improvement % |", "|---|---|---|---|---|---|---|"]
-    for e in EXPERIMENTS:
-        b = results[Job(e.scenario, "bsmc", "mujoco")]["metrics"]["iae"]
-        f = results[Job(e.scenario, "bfsmc", "mujoco")]["metrics"]["iae"]
-        th = THESIS.get(e.scenario)
-        tcols = (f"{_fmt(th['bsmc'][1])} | {_fmt(th['bfsmc'][1])} | "
-                 f"{improvement(th['bsmc'][1], th['bfsmc'][1]):.1f}" if th else " | | ")
-        lines.append(f"| {e.title} | {_fmt(b)} | {_fmt(f)} | {improvement(b, f):.1f} | "
-                     f"{tcols} |")
+def _short_holds(study: Any, protocol: str, experiment: str) -> str:
+    """A few words: does the thesis's claim hold here (from the IAE interval)?"""
+    from twmr_mj.study import experiments as exps
+    from twmr_mj.study.report import _row
+    from twmr_mj.study.stats import BETTER, NO_DIFFERENCE
+
+    e = exps.EXPERIMENTS[experiment]
+    r = _row(study, protocol, experiment, "iae")
+    if r is None:
+        return ""
+    v = r.stats.verdict
+    if e.claim:
+        return "no claim to check"
+    if v == BETTER["bfsmc"]:
+        if e.thesis in THESIS:
+            th = THESIS[str(e.thesis)]
+            if -100 * r.stats.rel_diff < 0.5 * improvement(th["bsmc"][1], th["bfsmc"][1]):
+                return "direction holds, size does not"
+        return "holds"
+    if v == BETTER["bsmc"]:
+        return "reversed"
+    if v == NO_DIFFERENCE:
+        return "does not hold (no difference)"
+    return "cannot be judged (failures)"
+
+
+def _cell(study: Any, protocol: str, experiment: str, metric: str) -> str:
+    from twmr_mj.study.report import _row
+
+    r = _row(study, protocol, experiment, metric)
+    if r is None:
+        return ""
+    s = r.stats
+    if not math.isfinite(s.mean_diff):
+        return s.verdict
+    return f"{s.verdict} ({100 * s.rel_diff:+.0f} %)"
+
+
+def headline_table(study: Any, protocol: str = "shared") -> str:
+    """The README's table: means over the draws, the IAE interval, the verdicts, the thesis."""
+    from twmr_mj.study import experiments as exps
+    from twmr_mj.study.report import _row
+
+    d = study.plan.design
+    lines = [f"Shared outer loop; {len(d.draws())} draws per experiment (zero offset + "
+             f"{d.n_offsets} offsets, x {d.n_seeds} noise seeds), the same for both; verdicts "
+             "from the 95 % interval of the paired difference BFSMC - BSMC (in brackets: its "
+             "mean relative to BSMC).", "",
+             "| experiment | BSMC IAE | BFSMC IAE | BFSMC - BSMC [95 % CI] | "
+             + " | ".join(label for _, label in VERDICT_METRICS)
+             + " | thesis improvement % | thesis claim |",
+             "|---|---|---|---|" + "---|" * len(VERDICT_METRICS) + "---|---|"]
+    for name in study.config.experiments:
+        e = exps.EXPERIMENTS[name]
+        r = _row(study, protocol, name, "iae")
+        if r is None:
+            continue
+        s = r.stats
+        ci = (f"{s.mean_diff:+.3g} [{s.ci[0]:+.3g}, {s.ci[1]:+.3g}]"
+              if math.isfinite(s.mean_diff) else "-")
+        th = THESIS.get(e.thesis or "")
+        imp = f"{improvement(th['bsmc'][1], th['bfsmc'][1]):.1f}" if th else ""
+        cells = [_cell(study, protocol, name, m) for m, _ in VERDICT_METRICS]
+        lines.append(f"| {e.title} | {_fmt(s.mean_bsmc)} | {_fmt(s.mean_bfsmc)} | {ci} | "
+                     + " | ".join(cells) + f" | {imp} | {_short_holds(study, protocol, name)} |")
     return "\n".join(lines)
 
 
-def report(results: dict[Job, dict[str, Any]], figs: dict[str, list[str]]) -> str:
+def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[str]]) -> str:
     """The Markdown report."""
+    from twmr_mj.study import experiments as exps
+    from twmr_mj.study.report import _row, what_holds
+
+    cfg = study.config
     md = ["# twmr-mj: the thesis's chapter 5 on a physics engine", "",
-          "Generated by `twmr-mj reproduce`. Each experiment runs BSMC and BFSMC with the gains",
-          "its scenario file names, on the MuJoCo robot (DC motors with a 24 V supply, contact)",
-          "and on the thesis-style analytic plant (eq 3.35-3.38, ideal torques, no limits).",
-          "Improvement is eq 5.3 on the metric, (P_BSMC - P_BFSMC) / P_BSMC x 100.", ""]
-    for e in EXPERIMENTS:
-        md += [f"## {e.title}", "", f"Scenario `scenarios/{e.scenario}.toml`; thesis: {e.where}.",
-               "", "| plant | controller | ITAE | IAE | ISE | saturated [s] | note |",
-               "|---|---|---|---|---|---|---|"]
-        th = THESIS.get(e.scenario)
+          "Generated by `twmr-mj reproduce`, on the comparison study (`twmr_mj.study`; its own "
+          "report, JSON and per-run CSV are in `study/`). Per experiment both inner loops run "
+          "behind one shared outer loop on the same draws; the verdicts come from the 95 % "
+          "interval of the paired difference BFSMC - BSMC, failures are flagged and never "
+          "ranked, and the reaching phase and the steady state are compared apart. The "
+          "thesis's numbers (its Simulink runs: one run, one start) stay beside ours.", "",
+          "## Headline", "", headline_table(study), ""]
+    for name in cfg.experiments:
+        e = exps.EXPERIMENTS[name]
+        md += [f"## {e.title}", "", f"Experiment `{name}` (scenario `scenarios/{e.scenario}."
+               f"toml`{', with ' + ', '.join(e.overrides) if e.overrides else ''}); thesis: "
+               f"{e.where}.", "", what_holds(study, "shared", name), "",
+               "| source | controller | ITAE | IAE | ISE | reaching IAE | steady IAE | "
+               "chattering [N m/s] | saturated [s] | note |",
+               "|---|---|---|---|---|---|---|---|---|---|"]
+        th = THESIS.get(e.thesis or "")
         if th:
             for c in ("bsmc", "bfsmc"):
-                md.append(f"| thesis (Simulink) | {c.upper()} | "
-                          + " | ".join(_fmt(v) for v in th[c]) + " | | |")
-        iae_imp: dict[str, float] = {}
-        for phys, (_, label) in PHYSICS.items():
-            runs = {c: results[Job(e.scenario, c, phys)] for c in ("bsmc", "bfsmc")}
-            for c, r in runs.items():
-                m = r["metrics"]
-                note = r["stop"].replace("|", "/") if r["stop"] else ""
-                md.append(f"| {label} | {c.upper()} | {_fmt(m['itae'])} | {_fmt(m['iae'])} | "
-                          f"{_fmt(m['ise'])} | {m['saturation_time']:.2f} | {note} |")
-            imps = [improvement(runs["bsmc"]["metrics"][k], runs["bfsmc"]["metrics"][k])
-                    for k in KEYS]
-            iae_imp[phys] = imps[1]
-            md.append(f"| {label} | improvement % | {imps[0]:.1f} | {imps[1]:.1f} | "
-                      f"{imps[2]:.1f} | | |")
-        thesis_imp = improvement(th["bsmc"][1], th["bfsmc"][1]) if th else None
-        md += ["", f"On MuJoCo: {verdict(iae_imp['mujoco'], thesis_imp)}. "
-               f"On the thesis-style plant: {verdict(iae_imp['analytic'], thesis_imp)}.", ""]
-        md += [f"![{e.scenario}]({name})" for name in figs[e.scenario]] + [""]
-    md += ["## Chattering (figure 5.38)", "",
-           "| controller | chattering TV(tau)/T [N m/s] | effort [N^2 m^2 s] |", "|---|---|---|"]
-    for c in ("bsmc", "bfsmc"):
-        m = results[Job("circle", c, "mujoco")]["metrics"]
-        md.append(f"| {c.upper()} | {m['chattering']:.4g} | {m['effort']:.4g} |")
-    md += ["", "![chattering](chattering.png)", ""]
+                md.append(f"| thesis (Simulink, one run) | {c.upper()} | "
+                          + " | ".join(_fmt(v) for v in th[c]) + " | | | | | |")
+        for c in ("bsmc", "bfsmc"):
+            vals = []
+            for m in ("itae", "iae", "ise", "reach_iae", "ss_iae", "chattering",
+                      "saturation_time"):
+                r = _row(study, "shared", name, m)
+                vals.append(_fmt(getattr(r.stats, f"mean_{c}")) if r else "-")
+            r = _row(study, "shared", name, "iae")
+            n = f"mean of {r.stats.n} valid pairs" if r else ""
+            fails = getattr(r.stats, f"failures_{c}") if r else 0
+            note = n + (f"; {fails} failed runs" if fails else "")
+            md.append(f"| MuJoCo, study | {c.upper()} | " + " | ".join(vals) + f" | {note} |")
+        for c in ("bsmc", "bfsmc"):
+            res = results.get(Job(name, c, "analytic"))
+            if res is None:
+                continue
+            m = res["metrics"]
+            note = res["stop"].replace("|", "/") if res["stop"] else ""
+            md.append(f"| {PHYSICS['analytic'][1]}, one run | {c.upper()} | "
+                      + " | ".join(_fmt(m.get(k, math.nan)) for k in
+                                   ("itae", "iae", "ise", "reach_iae", "ss_iae", "chattering",
+                                    "saturation_time")) + f" | {note} |")
+        a = {c: results.get(Job(name, c, "analytic")) for c in ("bsmc", "bfsmc")}
+        if all(a.values()):
+            ia = improvement(a["bsmc"]["metrics"]["iae"], a["bfsmc"]["metrics"]["iae"])  # type: ignore[index]
+            md += ["", f"On the thesis-style plant (one run from the scenario's start): "
+                   f"BFSMC's IAE is {ia:+.1f} % below BSMC's (eq 5.3; one run, no interval)."]
+        md += [""] + [f"![{name}]({f})" for f in figs.get(name, [])] + [""]
+    if "chattering" in figs:
+        md += ["## Chattering (figure 5.38)", "",
+               "Example runs on the circle; the study's chattering verdicts are in the headline "
+               "and `study/report.md` (whole run and steady state apart).", "",
+               "![chattering](chattering.png)", ""]
     md += ["## EKF under noise (section 5.3, figures 5.29-5.37)", "",
-           "Pose noise of power 4e-6 at 1 ms (std 0.063 m / rad), a measurement every 1 ms, "
-           "BSMC on the estimate or on the raw measurement.", "",
-           "| scenario | pose used | RMS position error of what the controller sees [m] | "
-           "IAE [m s] |", "|---|---|---|---|"]
-    for name in NOISE:
-        r = results[Job(name, "bsmc", "mujoco")]
-        t = r["trace"]
-        seen = ("x_hat", "y_hat") if "ekf" in name else ("z_x", "z_y")
-        rms = float(np.sqrt(np.mean((t[seen[0]] - t["x"]) ** 2 + (t[seen[1]] - t["y"]) ** 2)))
-        rms_meas = float(np.sqrt(np.mean((t["z_x"] - t["x"]) ** 2 + (t["z_y"] - t["y"]) ** 2)))
-        md.append(f"| {name} | {'EKF' if 'ekf' in name else 'raw'} | {rms:.4g} "
-                  f"(raw measurement: {rms_meas:.4g}) | {_fmt(r['metrics']['iae'])} |")
-    md += ["", "![ekf](ekf.png)", "", "## Headline (README)", "", headline_table(results), ""]
+           "Example runs, BSMC on the EKF estimate; the study compares the estimate against the "
+           "raw measurement over all draws (see the circle_noise_raw section).", "",
+           "| run | RMS error of the EKF estimate [m] | RMS error of the raw measurement [m] |",
+           "|---|---|---|"]
+    for name in EKF_CHECK:
+        t = results[Job(name, "bsmc", "mujoco")]["trace"]
+        rms = float(np.sqrt(np.mean((t["x_hat"] - t["x"]) ** 2 + (t["y_hat"] - t["y"]) ** 2)))
+        raw = float(np.sqrt(np.mean((t["z_x"] - t["x"]) ** 2 + (t["z_y"] - t["y"]) ** 2)))
+        md.append(f"| {name} | {rms:.4g} | {raw:.4g} |")
+    md += ["", "![ekf](ekf.png)", ""]
     return "\n".join(md)
 
 
@@ -265,22 +332,34 @@ def update_readme(readme: Path, table: str) -> None:
     tmp.replace(readme)
 
 
-def reproduce(out: Path, workers: int = 2, executor: Executor | None = None,
-              only: Sequence[Job] | None = None) -> tuple[Path, str]:
-    """Run every job, write figures and ``report.md`` into ``out``; returns (path, table)."""
-    todo = list(only) if only is not None else jobs()
-    own = executor is None
-    pool = executor or ProcessPoolExecutor(max_workers=workers)
-    try:
-        results = dict(zip(todo, pool.map(run_job, todo), strict=True))
-    finally:
-        if own:
-            pool.shutdown(cancel_futures=True)
+def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
+              names: Sequence[str] | None = None, n_offsets: int = 16, n_seeds: int = 5,
+              seed: int = 0, overrides: Sequence[str] = (), engine: str = "batch",
+              scheduler: str | None = None, quiet: bool = False) -> tuple[Path, str]:
+    """Run the study on the chapter-5 experiments and the example runs; write the figures,
+    ``report.md`` and ``study/``; returns (path of report.md, headline table)."""
+    from twmr_mj.study import core, runner
+    from twmr_mj.study.report import write_report
+    from twmr_mj.tuning import batch
+
+    names = list(names) if names is not None else experiments()
+    config = core.StudyConfig(experiments=tuple(names), protocols=("shared",),
+                              n_offsets=n_offsets, n_seeds=n_seeds, seed=seed,
+                              overrides=tuple(overrides), pareto=False, discretisation=False)
+    plan = core.plan_study(config)
+    with runner.PoolRunner(workers, scheduler, engine=engine, label="reproduce: study",
+                           quiet=quiet) as pool:
+        study = core.run_study(config, pool, plan=plan, runner_name=pool.description)
+        todo = jobs(names)
+        handle = pool.handle if executor is None else executor
+        assert handle is not None
+        results = dict(zip(todo, batch.map_runs(handle, run_job, todo), strict=True))
     out.mkdir(parents=True, exist_ok=True)
-    figs = write_figures(results, out)
-    text = report(results, figs)
+    write_report(study, out / "study")
+    figs = write_figures(results, names, out)
+    text = report(study, results, figs)
     tmp = out / "report.md.tmp"
     tmp.write_text(text, encoding="utf-8")
     path = out / "report.md"
     tmp.replace(path)
-    return path, headline_table(results)
+    return path, headline_table(study)
