@@ -97,7 +97,7 @@ class PoolRunner:
             rate = done[0] / dt if dt > 0 else 0.0
             eta = (total - done[0]) / rate if rate > 0 else float("nan")
             note = f"{rate:.1f} runs/s, {eta:.0f} s left"
-            bar.update(done[0], note)
+            bar.update(done[0], f"{eta:.0f} s left")  # the bar adds the runs/s itself
             if not bar.tty and not self.quiet and done[0] / total >= next_log[0]:
                 next_log[0] += 0.1
                 self._log(f"{self.label}: {done[0]}/{total} runs, {note}")

@@ -472,9 +472,16 @@ class ProgressLine:
         self.tty = self.stream.isatty() if enabled is None else enabled
         self._drawn = False
         self._last = 0.0
+        self._t0 = time.monotonic()
+
+    def rate(self, done: int) -> float:
+        """Steps done per second since the bar was made."""
+        dt = time.monotonic() - self._t0
+        return done / dt if dt > 0 else 0.0
 
     def update(self, done: int, note: str = "", force: bool = False) -> None:
-        """Redraw the bar (at most 10 times a second unless ``force``)."""
+        """Redraw the bar (at most 10 times a second unless ``force``), with the runs done per
+        second so far."""
         if not self.tty:
             return
         now = time.monotonic()
@@ -484,7 +491,7 @@ class ProgressLine:
         frac = min(1.0, done / self.total)
         n = int(30 * frac)
         self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {done}/{self.total} "
-                          f"{note}\x1b[K")
+                          f"({self.rate(done):.1f} runs/s) {note}\x1b[K")
         self.stream.flush()
         self._drawn = True
 
