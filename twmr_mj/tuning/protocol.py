@@ -325,16 +325,6 @@ def write_protocol_files(result: ProtocolResult, out_dir: Path, command: str = "
     return paths
 
 
-def _json_safe(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json_safe(x) for x in v]
-    return v
-
-
 NOMINAL = ("circle", "infinity", "spiral", "square", "stair")
 """The nominal scenarios whose trajectories the protocol tunes (the chapter-5 experiments
 use their trajectory's files)."""
