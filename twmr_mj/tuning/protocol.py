@@ -49,6 +49,7 @@ from twmr_mj.tuning.tune import (
     CostSpec,
     TuneConfig,
     TuneResult,
+    _json_safe,
     convergence_plot,
     source_hash,
     tune_many,
