@@ -14,18 +14,17 @@ from __future__ import annotations
 import copy
 import functools
 import math
-import os
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from twmr_mj import paths
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.params import RobotParams
 
-_REPO = Path(__file__).resolve().parents[1]
-MODEL_DIR = Path(os.environ.get("TWMR_MJ_MODELS", _REPO / "models")) / "twmr"
+MODEL_DIR = paths.models_dir() / "twmr"
 SCENE_XML = MODEL_DIR / "scene.xml"
 
 WHEELS = ("right", "left")

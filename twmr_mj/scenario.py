@@ -71,10 +71,10 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from twmr_mj import references
+from twmr_mj import paths, references
 from twmr_mj.params import ParameterError, RobotParams
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIO_DIR = paths.scenarios_dir()
 
 CONTROLLERS = ("bsmc", "bfsmc", "pi")
 ESTIMATORS = ("ekf", "measurement", "truth")
