@@ -9,7 +9,9 @@ Oracles:
   max(1, peak of the compared quantity): far below the O(0.1) error of any wrong formula
   (e.g. Appendix C's flipped omega_r sign, or omega_dot without its -2 omega v_dot / v term).
 * eq 5.1, Appendix A.2 (a port of its MATLAB ``square_trajectory``) and Table C.1 directly.
-* The peaks documented in the module docstring, on a 1 ms grid.
+* The peaks documented in the module docstring, against finite differences of the
+  position (1 ms grid) and closed forms (circle, eq 5.1), not the references' own
+  v/omega columns.
 * ``sample_array`` against ``sample`` row by row (the scalar form is the oracle), on dense
   grids through every blend, corner, transition and lap, whole and cut into 1000-sample
   blocks. Tolerance: 1e-12 x max(1, peak of the column). numpy's atan2 may differ from
@@ -59,8 +61,11 @@ CASES: list[tuple[str, dict[str, Any]]] = [
 ]
 CASE_IDS = [f"{n}-{'default' if not p else 'custom'}" for n, p in CASES]
 
-# Peaks over the default duration on a 1 ms grid, as documented in twmr_mj/references.py:
-# v max, v min, |omega| max, |v_dot| max, |omega_dot| max, path acceleration max.
+# Peaks over the default duration, as documented in twmr_mj/references.py: v max, v min,
+# |omega| max, |v_dot| max, |omega_dot| max, path acceleration max. The table is the
+# documentation; the test checks it against oracles that do not use the references' own
+# v/omega/v_dot/omega_dot (finite differences of the position, and closed forms for the circle
+# and eq 5.1), so these numbers are not the code's output pinned.
 DOCUMENTED_PEAKS = {
     "circle": (0.500, 0.500, 0.500, 0.0, 0.0, 0.250),
     "infinity": (2.236, 0.696, 5.831, 2.956, 22.40, 4.062),
@@ -145,19 +150,63 @@ def test_no_jumps_at_piece_boundaries(ref_: Reference, boundaries: list[float]) 
         assert _one_sided_jump(ref_, t_b).max() < 1e-6, t_b
 
 
-def test_peaks_as_documented() -> None:
-    """The peak table in the module docstring, and v_r <= 2.1 m/s except eq 5.1's path."""
-    for name, expected in DOCUMENTED_PEAKS.items():
-        ref = make_reference(name)
-        s = _table(ref, np.arange(0.0, ref.duration + 1e-9, 1e-3))
-        v, omega, v_dot, omega_dot = s[:, 3:].T
-        # path acceleration from the unicycle: d/dt (v e_theta) = v_dot e_theta + v omega n
-        acc = np.hypot(v_dot, v * omega)
-        got = (v.max(), v.min(), np.abs(omega).max(), np.abs(v_dot).max(),
-               np.abs(omega_dot).max(), acc.max())
-        np.testing.assert_allclose(got, expected, rtol=5e-3, atol=1e-3, err_msg=name)
-        if name != "infinity":
-            assert v.max() <= 2.1
+def _peaks_from_velocity(t: np.ndarray, xd: np.ndarray, yd: np.ndarray, xdd: np.ndarray,
+                         ydd: np.ndarray) -> np.ndarray:
+    """The six peaks from the path's first and second derivatives on a uniform grid t.
+
+    v = |p'|, theta = unwrapped atan2(y', x'); omega, v_dot and omega_dot are the numerical
+    time derivatives of theta, v and omega (np.gradient, O(dt^2)), so nothing here uses the
+    formulas of Appendix C that the references implement.
+    """
+    v = np.hypot(xd, yd)
+    omega = np.gradient(np.unwrap(np.arctan2(yd, xd)), t)
+    v_dot, omega_dot = np.gradient(v, t), np.gradient(omega, t)
+    return np.array([v.max(), v.min(), np.abs(omega).max(), np.abs(v_dot).max(),
+                     np.abs(omega_dot).max(), np.hypot(xdd, ydd).max()])
+
+
+def _peaks_from_position(ref: Reference, dt: float = 1e-3, h: float = 1e-3) -> np.ndarray:
+    """Peaks from the reference's position (x_r, y_r) alone, by central differences."""
+    t = np.arange(h, ref.duration + 1e-9, dt)
+    xy = {k: ref.sample_array(t + k * h)[:, :2] for k in (-1, 0, 1)}
+    d1 = (xy[1] - xy[-1]) / (2 * h)
+    d2 = (xy[1] - 2 * xy[0] + xy[-1]) / (h * h)
+    return _peaks_from_velocity(t, d1[:, 0], d1[:, 1], d2[:, 0], d2[:, 1])
+
+
+def _own_peaks(ref: Reference) -> np.ndarray:
+    s = _table(ref, np.arange(0.0, ref.duration + 1e-9, 1e-3))
+    v, omega, v_dot, omega_dot = s[:, 3:].T
+    acc = np.hypot(v_dot, v * omega)  # d/dt (v e_theta) = v_dot e_theta + v omega n
+    return np.array([v.max(), v.min(), np.abs(omega).max(), np.abs(v_dot).max(),
+                     np.abs(omega_dot).max(), acc.max()])
+
+
+def test_peak_oracles_closed_forms() -> None:
+    """Circle: V, V/R, V^2/R. Eq 5.1: derivatives of (cos t, sin 2t) by hand; v max = sqrt 5."""
+    c = CircleReference()
+    np.testing.assert_allclose(DOCUMENTED_PEAKS["circle"],
+                               (c.speed, c.speed, c.speed / c.radius, 0, 0,
+                                c.speed**2 / c.radius), rtol=0, atol=1e-12)
+    t = np.arange(0.0, 30.0 + 1e-9, 1e-3)
+    closed = _peaks_from_velocity(t, -np.sin(t), 2 * np.cos(2 * t), -np.cos(t),
+                                  -4 * np.sin(2 * t))
+    assert closed[0] == pytest.approx(math.sqrt(5), abs=1e-6)
+    np.testing.assert_allclose(closed, DOCUMENTED_PEAKS["infinity"], rtol=5e-3, atol=1e-3)
+
+
+@pytest.mark.parametrize("name", list(DOCUMENTED_PEAKS))
+def test_peaks_as_documented(name: str) -> None:
+    """The docstring's peak table against finite differences of each reference's position
+    (1 ms grid), and the reference's own columns against the same oracle; v_r <= 2.1 m/s
+    except on eq 5.1's path."""
+    ref = make_reference(name)
+    oracle = _peaks_from_position(ref)
+    np.testing.assert_allclose(oracle, DOCUMENTED_PEAKS[name], rtol=5e-3, atol=1e-3,
+                               err_msg=name)
+    np.testing.assert_allclose(_own_peaks(ref), oracle, rtol=5e-3, atol=1e-3, err_msg=name)
+    if name != "infinity":
+        assert oracle[0] <= 2.1
 
 
 # ---- the thesis's definitions ---------------------------------------------------------------
