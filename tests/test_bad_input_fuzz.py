@@ -11,10 +11,11 @@ import io
 import math
 import string
 import tempfile
+import tomllib
 from pathlib import Path
 from typing import Any
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from twmr_mj import cli, scenario
@@ -134,8 +135,23 @@ def test_every_bad_value_or_key_is_a_clean_error(case: tuple[str, str]) -> None:
         check_cli(path, key)
 
 
+def assert_valid_by_construction(path: Path) -> None:
+    """A file that loaded must be a scenario by an independent check: TOML that the standard
+    parser reads (as text, so a lone CR is a newline), with only top-level keys of the
+    schema."""
+    text = path.read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise AssertionError(f"malformed TOML loaded as a scenario: {text!r} ({exc})") from exc
+    unknown = set(data) - set(SCHEMA)
+    assert not unknown, f"{text!r} loaded with unknown keys {unknown}"
+
+
 @SETTINGS
 @given(st.text(max_size=60))
+@example("x = 1")  # valid TOML, unknown key: must not load
+@example('duration = 2.0\nname = "ok"')  # valid: must load
 def test_arbitrary_text_never_crashes(text: str) -> None:
     """Random text: either a valid scenario, or a clean ScenarioError (never another error)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -148,12 +164,16 @@ def test_arbitrary_text_never_crashes(text: str) -> None:
             msg = str(exc)
             assert "\n" not in msg and str(path) in msg
             COUNTS["clean"] += 1
+        else:
+            assert_valid_by_construction(path)
 
 
 @SETTINGS
 @given(st.sampled_from(["[gains", "duration = ", "x = [1, 2", "= 3", "[a]\n[a]\n",
                         "duration = 1\nduration = 2\n", "\x00", "name = 'unterminated"]),
        st.text(max_size=10))
+@example("x = [1, 2", "]")  # completed, but an unknown key: must not load
+@example("duration = ", "3")  # completed and valid: may load
 def test_malformed_toml_is_a_clean_error(head: str, tail: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "broken.toml"
@@ -162,6 +182,8 @@ def test_malformed_toml_is_a_clean_error(head: str, tail: str) -> None:
             scenario.load(str(path))
         except ScenarioError:
             check_cli(path, None)
+        else:  # only a tail that completes the head may load ("duration = " + "3")
+            assert_valid_by_construction(path)
 
 
 def test_missing_files_and_names(tmp_path: Path) -> None:

@@ -289,8 +289,19 @@ def test_bad_file_is_rejected(tmp_path: Path, text: str, key: str, expect: str) 
         assert f"'{key}'" in msg
 
 
-def test_scenario_error_is_a_value_error() -> None:
-    assert issubclass(ScenarioError, ValueError)
+def test_scenario_error_is_a_value_error(tmp_path: Path) -> None:
+    """Callers catch ValueError (the CLI, the study): every way in which a scenario can be
+    wrong reaches them as a one-line ScenarioError that names where and which key."""
+    path = write(tmp_path, "duration = -1.0\n")
+    cases = [(lambda: load(str(path)), str(path), "'duration'"),
+             (lambda: load("circle", ["duration=-1"]), "(with --set)", "'duration'"),
+             (lambda: scenario_mod.from_dict({"duration": -1.0}, "here"), "here", "'duration'"),
+             (lambda: load("circle", ["nokey=1"]), "(with --set)", "'nokey'")]
+    for call, where, key in cases:
+        with pytest.raises(ValueError) as exc:
+            call()
+        assert type(exc.value) is ScenarioError
+        assert_one_line(exc, where, key)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("text",
