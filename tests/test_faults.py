@@ -6,6 +6,7 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -90,31 +91,100 @@ def test_non_finite_state_stops_with_time_reason_and_last_good_pose() -> None:
     assert sink.frames == 25  # 10 Hz over 2.5 s
 
 
+READY_CLI = """
+import sys
+from twmr_mj import cli, loop
+
+_run = loop.run
+
+
+def run(sc, **kw):  # the CLI's loop.run, announcing its first control step on stderr
+    outer = kw.get("progress")
+    said = []
+
+    def progress(fraction):
+        if not said:
+            said.append(1)
+            sys.stderr.write("READY\\n")
+            sys.stderr.flush()
+        if outer is not None:
+            outer(fraction)
+
+    kw["progress"] = progress
+    return _run(sc, **kw)
+
+
+loop.run = run
+sys.exit(cli.main(sys.argv[1:]))
+"""
+READY_TIMEOUT = 120.0
+"""Seconds to wait for a child's readiness line (imports on a cold, busy machine)."""
+
+
+def _start(code: str, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_line(proc: subprocess.Popen[str], stream: str, want: str) -> list[str]:
+    """Read the child's stdout or stderr until a line equal to want (the lines before it are
+    returned); fail if the child ends or READY_TIMEOUT passes first."""
+    pipe = getattr(proc, stream)
+    assert pipe is not None
+    seen: list[str] = []
+    box: list[str] = []
+
+    def read() -> None:
+        for line in pipe:
+            if line.strip() == want:
+                box.append(line)
+                return
+            seen.append(line)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    reader.join(READY_TIMEOUT)
+    assert box, (f"no {want!r} line on {stream} within {READY_TIMEOUT} s "
+                 f"(exit code {proc.poll()}): {''.join(seen)[-2000:]}")
+    return seen
+
+
+def _reap(proc: subprocess.Popen[str]) -> None:
+    """In finally: a child that is still running (a failed test) is killed, never left."""
+    if proc.poll() is None:
+        proc.kill()
+    proc.communicate(timeout=30)
+
+
 def test_ctrl_c_prints_partial_metrics_and_exits_130() -> None:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "twmr_mj.cli", "scenario", "spiral", "--duration", "3000",
-         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    doc = json.loads(out)
-    assert doc["completed"] is False and doc["stop_reason"] == loop.INTERRUPTED
-    assert doc["metrics"]["iae"] > 0
-    assert "Traceback" not in err
+    proc = _start(READY_CLI, "scenario", "spiral", "--duration", "3000", "--json")
+    try:
+        before = _wait_for_line(proc, "stderr", "READY")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        err = "".join(before) + err
+        assert proc.returncode == 130, err
+        doc = json.loads(out)
+        assert doc["completed"] is False and doc["stop_reason"] == loop.INTERRUPTED
+        assert doc["metrics"]["iae"] > 0
+        assert "Traceback" not in err
+    finally:
+        _reap(proc)
 
 
 def test_ctrl_c_during_compare_prints_what_ran_and_exits_130() -> None:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "twmr_mj.cli", "compare", "spiral", "--duration", "3000"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "bsmc (ours)" in out and "(partial)" in out
-    assert "bfsmc (ours)" not in out  # the remaining runs were skipped
-    assert "Traceback" not in err
+    proc = _start(READY_CLI, "compare", "spiral", "--duration", "3000")
+    try:
+        before = _wait_for_line(proc, "stderr", "READY")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        err = "".join(before) + err
+        assert proc.returncode == 130, err
+        assert "bsmc (ours)" in out and "(partial)" in out
+        assert "bfsmc (ours)" not in out  # the remaining runs were skipped
+        assert "Traceback" not in err
+    finally:
+        _reap(proc)
 
 
 SLOW_CLOSE = """
@@ -123,8 +193,12 @@ from twmr_mj import loop, scenario
 
 class SlowClose:
     rate = 10.0
+    said = False
     def open(self, sc, plant): pass
-    def write(self, frame): pass
+    def write(self, frame):
+        if not self.said:  # the first frame: the run's loop (and its Ctrl-C handling) is on
+            self.said = True
+            print("ready", flush=True)
     def close(self, result):
         print("closing", flush=True)
         time.sleep(30)
@@ -137,17 +211,18 @@ except loop.RunInterrupted:
 
 
 def test_a_second_ctrl_c_exits_at_once() -> None:
-    proc = subprocess.Popen([sys.executable, "-c", SLOW_CLOSE], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
-    proc.send_signal(signal.SIGINT)  # first: the loop stops, the recorder starts closing
-    assert proc.stdout is not None
-    assert proc.stdout.readline().strip() == "closing"
-    start = time.perf_counter()
-    proc.send_signal(signal.SIGINT)  # second: no waiting for the 30 s close
-    proc.wait(timeout=10)
-    assert time.perf_counter() - start < 5.0
-    assert proc.returncode == -signal.SIGINT
+    proc = _start(SLOW_CLOSE)
+    try:
+        _wait_for_line(proc, "stdout", "ready")
+        proc.send_signal(signal.SIGINT)  # first: the loop stops, the recorder starts closing
+        _wait_for_line(proc, "stdout", "closing")
+        start = time.perf_counter()
+        proc.send_signal(signal.SIGINT)  # second: no waiting for the 30 s close
+        proc.wait(timeout=10)
+        assert time.perf_counter() - start < 5.0
+        assert proc.returncode == -signal.SIGINT
+    finally:
+        _reap(proc)
 
 
 def test_the_sigint_handler_is_restored_after_an_interrupted_run() -> None:
