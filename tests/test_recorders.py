@@ -483,16 +483,38 @@ def test_cli_bad_output_paths(tmp_path: Path) -> None:
     assert len(mcap_messages(tmp_path / "old.mcap")["/frame"]) == 200
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_cli_read_only_folder(tmp_path: Path) -> None:
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
+def _root_cannot_write(folder: Path) -> bool:
     try:
-        assert_user_error(cli("scenario", "spiral", "--duration", "0.2", "--save",
-                              str(ro / "a.rrd"), cwd=tmp_path), "not writable")
+        (folder / ".twmr-mj-test-probe").touch()
+    except OSError:
+        return True
+    (folder / ".twmr-mj-test-probe").unlink()
+    return False
+
+
+@pytest.mark.parametrize("kind", ["chmod", "sysfs"])
+def test_cli_read_only_folder(tmp_path: Path, kind: str) -> None:
+    """A folder the process cannot write: a chmod 555 one (only for a normal user: root writes
+    there), and sysfs's top folder /sys, where no one, root included, can create a file (so
+    this runs in CI, which runs as root)."""
+    if kind == "chmod":
+        if os.geteuid() == 0:
+            pytest.skip("root writes into chmod 555 folders (the sysfs case covers root)")
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+    else:
+        ro = Path("/sys")
+        if not ro.is_dir() or not _root_cannot_write(ro):
+            pytest.skip("no sysfs at /sys that refuses new files")
+    try:
+        for flag, name in (("--save", "a.rrd"), ("--record", "a.mcap")):
+            assert_user_error(cli("scenario", "spiral", "--duration", "0.2", flag,
+                                  str(ro / name), cwd=tmp_path), flag, "not writable")
+            assert not (ro / name).exists()
     finally:
-        ro.chmod(0o755)
+        if kind == "chmod":
+            ro.chmod(0o755)
 
 
 def test_cli_bad_flags(tmp_path: Path) -> None:
