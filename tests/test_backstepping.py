@@ -74,13 +74,20 @@ def test_heading_error_is_wrapped_to_half_open_interval() -> None:
 def test_gains_are_validated(name: str, bad: float) -> None:
     gains = dict(zip(("k1", "k2", "k3"), GAINS, strict=True))
     gains[name] = bad
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=rf"^Backstepping gain {name} = .*expected a finite "
+                                         "number > 0$"):
         Backstepping(**gains)
 
 
 def test_gain_type_is_validated() -> None:
-    with pytest.raises(ValueError, match="k1"):
+    with pytest.raises(ValueError, match=r"^Backstepping gain k1 = True: expected a number$"):
         Backstepping(True, 1.0, 1.0)
+
+
+def test_small_positive_gains_are_accepted() -> None:
+    """Any finite gain > 0 is valid, including those below 1."""
+    bs = Backstepping(0.5, 1e-3, 1.0)
+    assert (bs.k1, bs.k2, bs.k3) == (0.5, 1e-3, 1.0)
 
 
 # ---- closed loop on a unicycle ---------------------------------------------------------------

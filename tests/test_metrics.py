@@ -204,6 +204,9 @@ def test_empty_and_non_finite() -> None:
     acc.update(DT, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
     r = acc.result()
     assert math.isnan(r["iae"]) and math.isnan(r["max_error"])
+    # a non-finite error says nothing about settling (not "settled at dt")
+    assert math.isnan(r["settle_time_2cm"]) and math.isnan(r["settle_time_1cm"])
+    assert math.isnan(r["reach_iae"])
 
 
 @pytest.mark.parametrize("dt", [0.0, -1e-3, math.nan, math.inf, True, "0.001"])
@@ -306,3 +309,54 @@ def test_steady_state_absent() -> None:
         MetricsAccumulator(DT, steady_from=-1.0)
     with pytest.raises(ValueError, match="steady_from"):
         MetricsAccumulator(DT, steady_from=math.nan)
+
+
+def test_band_edges_count_as_inside() -> None:
+    """The bands are closed: e = 2 cm (exactly, hypot(0.02, 0)) is inside the 2 cm band, e =
+    1 cm inside the 1 cm band."""
+    r = _feed(lambda t: 0.02)
+    assert r["settle_time_2cm"] == 0.0 and r["reach_iae"] == 0.0
+    assert r["overshoot"] == 0.02  # entered the 2 cm band at the first sample
+    assert math.isnan(r["settle_time_1cm"])
+    r = _feed(lambda t: 0.01)
+    assert r["settle_time_1cm"] == 0.0 and r["settle_time_2cm"] == 0.0
+
+
+def test_out_of_the_band_only_at_the_first_sample() -> None:
+    """Out at k = 0 only: settled from the next sample, t = dt (not 0, "never left")."""
+    r = _feed(lambda t: 0.05 if t == 0.0 else 0.001)
+    assert r["settle_time_2cm"] == DT and r["settle_time_1cm"] == DT
+    assert r["reach_iae"] == pytest.approx(0.05 * DT)
+
+
+def test_steady_state_from_zero_is_the_whole_run() -> None:
+    """steady_from = 0 is valid: the window is the whole run; 0.5 s starts it at step 500."""
+    def e(t: float) -> float:
+        return 0.01 + 0.005 * math.sin(7 * t)
+    r = _feed(e, steady_from=0.0)
+    assert r["ss_iae"] == r["iae"] and r["ss_max"] == r["max_error"]
+    r = _feed(e, steady_from=0.5)
+    want = sum(e(k * DT) for k in range(500, N)) * DT
+    assert r["ss_iae"] == pytest.approx(want, rel=1e-12)
+
+
+def test_steady_state_chattering_of_both_wheels_over_a_short_window() -> None:
+    """Square waves on both wheels (amplitudes A and B, opposite phases) in a 0.5 s window:
+    the window's index is 2 (A + B) per step over dt, and it is per second of the window
+    (a 1 s window would not tell a division by its length from a product)."""
+    a_r, a_l = 0.2, 0.05
+    acc = MetricsAccumulator(DT, steady_from=1.5)
+    for k in range(N):
+        sign = 1 if k % 2 else -1
+        acc.update(k * DT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, a_r * sign, -a_l * sign, False)
+    r = acc.result()
+    n_w = N - 1500
+    assert r["ss_chattering"] == pytest.approx(2 * (a_r + a_l) * (n_w - 1) / (n_w * DT),
+                                               rel=1e-12)
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, True, "1.0"])
+def test_invalid_steady_from(bad: object) -> None:
+    with pytest.raises(ValueError, match=r"^MetricsAccumulator.steady_from = .*: expected a "
+                                         r"finite number >= 0 \[s\] or None$"):
+        MetricsAccumulator(DT, steady_from=bad)  # type: ignore[arg-type]
