@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
 
 from twmr_mj.cli import main
+from twmr_mj.study import stats
 
 KEYS = {"experiment", "protocol", "metric", "mean_diff", "ci95", "n", "verdict", "failures"}
 
@@ -30,6 +32,10 @@ def test_study_end_to_end_json_and_report(tmp_path: Path,
             assert c["ci95"][0] <= c["mean_diff"] <= c["ci95"][1]
         assert c["verdict"] in ("BFSMC better", "BSMC better", "no difference", "both fail",
                                 "too few pairs") or "fails (" in c["verdict"]
+        # and it is the verdict of this row's interval and failures (not merely a verdict)
+        lo, hi = (math.nan if b is None else b for b in c["ci95"])
+        f = c["failures"]
+        assert c["verdict"] == stats.verdict((lo, hi), f["bsmc"], f["bfsmc"], f["draws"]), c
     assert {"iae", "chattering"} <= {c["metric"] for c in comps}
     assert doc["design"] == {"offsets": 3, "seeds": 2, "draws": 6} and doc["seed"] == 4
     # 2 experiments x 2 protocols x 6 draws x 2 controllers + Pareto 2 x 3 x 2 x 2 + dt 2 x 3 x 2
