@@ -72,6 +72,25 @@ class AnalyticPlant:
     def warning_count(self) -> int:
         return 0
 
+    # the layout accessors of ``twmr_mj.plant.Plant`` (the run pipeline uses only these)
+    root_qpos_adr = _root_qpos
+    wheel_qpos_adr = _wheel_qpos
+    wheel_dofs = _wheel_qvel
+
+    def chassis_wrench(self) -> np.ndarray:
+        """The chassis's applied world-frame wrench row, live (only fx, fy are used)."""
+        row: np.ndarray = self.data.xfrc_applied[self.chassis_id]
+        return row
+
+    def set_wheel_friction(self, right: float, left: float) -> None:
+        """Coulomb friction torque on each wheel [N m]."""
+        self.model.dof_frictionloss[6], self.model.dof_frictionloss[7] = right, left
+
+    def disable_motors(self) -> None:
+        """Ideal torques: the motors' torque term is dropped (``_rhs`` reads the gain)."""
+        self.model.actuator_gainprm[:] = 0.0
+        self.model.actuator_biasprm[:] = 0.0
+
     def _rhs(self, s: list[float], volt: tuple[float, float], tau_ext: tuple[float, float],
              force: tuple[float, float]) -> list[float]:
         p = self.params

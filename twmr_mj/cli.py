@@ -112,18 +112,15 @@ def _load_scenario(args: argparse.Namespace, controller: str | None = None) -> S
 
 
 def _run_one(sc: Scenario, want_trace: bool,
-             recorders: Sequence[Recorder] = ()) -> tuple[RunResult, str]:
+             recorders: Sequence[Recorder] = ()) -> RunResult:
     from twmr_mj import loop
 
     progress = _Progress(f"{sc.name} {sc.controller}")
-    try:
-        return loop.run(sc, trace_every=0.01 if want_trace else None,
-                        progress=progress, recorders=recorders), ""
-    except loop.RunDiverged as exc:
-        if progress.enabled:
-            print(file=sys.stderr)
-        assert exc.result is not None
-        return exc.result, str(exc)
+    result = loop.run(sc, trace_every=0.01 if want_trace else None, progress=progress,
+                      recorders=recorders, raise_on_stop=False)
+    if result.message and progress.enabled:
+        print(file=sys.stderr)
+    return result
 
 
 def _format_metrics(result: RunResult) -> str:
@@ -151,13 +148,9 @@ def _format_metrics(result: RunResult) -> str:
     return "\n".join(lines)
 
 
-def _stop_code(message: str) -> int:
+def _stop_code(result: RunResult) -> int:
     """Exit code of a run: 0 completed, 130 interrupted (Ctrl-C), 3 stopped early."""
-    from twmr_mj.loop import INTERRUPTED
-
-    if not message:
-        return 0
-    return 130 if message.endswith(INTERRUPTED) else 3
+    return {"completed": 0, "interrupted": 130}.get(result.status, 3)
 
 
 def _cmd_scenario(args: argparse.Namespace) -> int:
@@ -167,20 +160,20 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     plot_dir = _writable_dir(args.plot) if args.plot else None
     outputs = _Outputs.open(args, [sc], [""])
     with outputs:
-        result, stopped = _run_one(sc, plot_dir is not None, outputs.recorders(""))
+        result = _run_one(sc, plot_dir is not None, outputs.recorders(""))
         outputs.finish()
     if args.json:
         print(_dumps(result.summary()))
     else:
         print(_format_metrics(result))
-    if stopped:
-        print(f"twmr-mj: {stopped}", file=sys.stderr)
+    if result.message:
+        print(f"twmr-mj: {result.message}", file=sys.stderr)
     if plot_dir is not None and result.trace:
         for path in plots.run_figures(result.trace, f"{sc.name} {sc.controller}", plot_dir,
                                       f"{sc.name}_{sc.controller}"):
             print(f"wrote {path}", file=sys.stderr)
     outputs.linger()
-    return _stop_code(stopped)
+    return _stop_code(result)
 
 
 def _improvement(bsmc: float, bfsmc: float) -> float:
@@ -192,15 +185,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     results: dict[str, RunResult] = {}
     stopped = []
     code = 0
-    controllers = ("bsmc", "bfsmc", "pi")
+    controllers = _compare_controllers(args.extra_controllers)
     scenarios = [_load_scenario(args, c) for c in controllers]
     outputs = _Outputs.open(args, scenarios, list(controllers))
     with outputs:
         for controller, sc in zip(controllers, scenarios, strict=True):
-            results[controller], why = _run_one(sc, False, outputs.recorders(controller))
-            if why:
-                stopped.append(f"{controller}: {why}")
-                code = max(code, _stop_code(why))
+            results[controller] = r = _run_one(sc, False, outputs.recorders(controller))
+            if r.message:
+                stopped.append(f"{controller}: {r.message}")
+                code = max(code, _stop_code(r))
                 if code == 130:  # Ctrl-C: print what ran, skip the rest
                     break
         outputs.log_markdown("compare", _compare_markdown(results))
@@ -218,11 +211,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     else:
         print(f"{sc.name}: {sc.estimator} pose, {sc.plant} plant, {sc.duration:g} s, "
               f"seed {sc.seed}  (Table 5.1 / 5.2 layout)")
-        print(f"{'':<16} {'ITAE':>11} {'IAE':>11} {'ISE':>11} {'saturated [s]':>14}")
+        width = max(16, *(len(c) + 7 for c in results))
+        print(f"{'':<{width}} {'ITAE':>11} {'IAE':>11} {'ISE':>11} {'saturated [s]':>14}")
         for c, r in results.items():
             m = r.metrics
             partial = "" if r.completed else "  (partial)"
-            print(f"{c + ' (ours)':<16} {m['itae']:>11.4g} {m['iae']:>11.4g} {m['ise']:>11.4g} "
+            print(f"{c + ' (ours)':<{width}} {m['itae']:>11.4g} {m['iae']:>11.4g} "
+                  f"{m['ise']:>11.4g} "
                   f"{m['saturation_time']:>14.3f}{partial}")
         print(f"{'improvement %':<16} {imp[0]:>11.2f} {imp[1]:>11.2f} {imp[2]:>11.2f}")
         if thesis:
@@ -235,6 +230,32 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         print(f"twmr-mj: {line}", file=sys.stderr)
     outputs.linger()
     return code
+
+
+def _compare_controllers(extra: Sequence[str]) -> list[str]:
+    """The built-in inner loops, the installed plug-ins, then ``--controller`` extras."""
+    from twmr_mj import plugins
+
+    out = plugins.available()
+    return out + [c for c in extra if c not in out]
+
+
+def _controller_arg(value: str) -> str:
+    """``--controller``: a built-in, an installed plug-in or package.module:Class (checked
+    here, so a bad one is argparse's one-line error, exit 2)."""
+    from twmr_mj import plugins
+
+    if plugins.is_builtin(value):
+        return value
+    if ":" not in value and value not in plugins.entry_points():
+        raise argparse.ArgumentTypeError(
+            f"invalid choice: {value!r} (choose from {', '.join(plugins.available())} "
+            "or give package.module:Class)")
+    try:
+        plugins.resolve(value)
+    except plugins.PluginError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -272,6 +293,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
+    if args.controllers:
+        from twmr_mj import plugins
+
+        installed = plugins.entry_points()
+        for name in plugins.available():
+            where = f"plug-in {installed[name]}" if name in installed else "built-in"
+            print(f"{name:<24} {where}")
+        return 0
     for name in scenario_mod.list_scenarios():
         sc = scenario_mod.load(name)
         print(f"{name:<24} {sc.trajectory:<10} {sc.duration:>6g} s  {sc.description}")
@@ -281,8 +310,9 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _add_run_options(p: argparse.ArgumentParser, with_controller: bool = True) -> None:
     p.add_argument("scenario", help="a name from scenarios/ or a path to a scenario file")
     if with_controller:
-        p.add_argument("--controller", choices=scenario_mod.CONTROLLERS,
-                       help="inner loop (default: the scenario's)")
+        p.add_argument("--controller", type=_controller_arg,
+                       help="bsmc, bfsmc, pi, an installed plug-in (twmr-mj list "
+                            "--controllers) or package.module:Class (default: the scenario's)")
     p.add_argument("--duration", type=float, help="run length [s]")
     p.add_argument("--seed", type=int, help="seed of every random draw")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -896,13 +926,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_recording_options(run)
     run.set_defaults(func=_cmd_scenario)
 
-    cmp_ = sub.add_parser("compare", help="BSMC vs BFSMC (and the PI baseline) on one scenario")
+    cmp_ = sub.add_parser("compare", help="BSMC vs BFSMC (and the PI baseline, and every "
+                                          "installed plug-in controller) on one scenario")
     _add_run_options(cmp_, with_controller=False)
+    cmp_.add_argument("--controller", dest="extra_controllers", action="append", default=[],
+                      type=_controller_arg, metavar="CONTROLLER",
+                      help="also run this controller (package.module:Class or a plug-in's "
+                           "name); repeatable")
     _add_recording_options(cmp_)
     cmp_.set_defaults(func=_cmd_compare, controller=None)
     _add_replay_command(sub)
 
-    lst = sub.add_parser("list", help="list the scenarios")
+    lst = sub.add_parser("list", help="list the scenarios (or, with --controllers, the "
+                                      "controllers: built-in and installed plug-ins)")
+    lst.add_argument("--controllers", action="store_true",
+                     help="list the controllers instead (entry-point group "
+                          "twmr_mj.controllers)")
     lst.set_defaults(func=_cmd_list)
 
     rep = sub.add_parser("reproduce", help="run every chapter-5 experiment, write a report")

@@ -1,15 +1,25 @@
-"""The closed loop: one scenario run on the MuJoCo plant.
+"""The closed loop: one scenario run, as build -> step -> finish.
+
+``build`` turns a scenario into the wired pieces (``Pipeline``: plant, reference, controllers,
+estimator, actuator, measurement streams, sinks); ``steps`` is the hot control loop over them;
+``finish`` closes the sinks and returns a ``RunResult`` whose ``status`` says how the run ended
+(completed / stopped with a reason / interrupted). ``run`` does the three; by default it still
+raises ``RunDiverged`` / ``RunInterrupted`` for a run that did not complete (``raise_on_stop=
+False`` returns the result instead). The dm_control Physics / Task / Environment split is the
+model: the pieces know nothing of each other, this module wires them.
 
 One control step (every ``control_dt``; time is the integer step count k, t = k control_dt)::
 
     reference(t) -> sensors (encoders every step; noisy pose at pose_rate)
       -> EKF predict (odometry v, w) [+ update when a pose arrives]
-      -> backstepping (eq 4.18) on the estimate / measurement / true pose
-      -> inner loop (BSMC | BFSMC | PI) -> wheel torques
+      -> outer loop: backstepping (eq 4.18) on the estimate / measurement / true pose
+         (or a plug-in's own ``command``, ``twmr_mj.plugins``)
+      -> inner loop (BSMC | BFSMC | PI | plug-in) -> wheel torques
       -> disturbances (eq 5.4 wheel torque, chassis force, eq 5.5 kinematic slip)
-      -> actuator: voltage = Ra tau / (N kt) + kb N phi_dot (eq 3.46 inverted, nominal
-         parameters), clipped to the supply; or, in the ideal-torque plant, torque straight to
-         the wheel joints, clipped to the traction limit -> mj_step x n_substeps -> metrics
+      -> actuator (``twmr_mj.actuator``): voltage = Ra tau / (N kt) + kb N phi_dot (eq 3.46
+         inverted, nominal parameters), clipped to the supply; or, in the ideal-torque plant,
+         torque straight to the wheel joints, clipped to the traction limit
+      -> mj_step x n_substeps -> metrics, frames
 
 The ideal-torque plant is the thesis's setting (no motor), but a wheel still cannot pass more
 torque to the floor than friction allows: mu N_w R with the static wheel load
@@ -17,9 +27,10 @@ N_w = m g (1 - d / caster_x) / 2 (39.2 N) and mu = 1, i.e. 2.94 N m. Beyond that
 wheel (and, unclipped, makes the contact solver diverge), so the torque is clipped there and
 the clipping counted as saturation.
 
-The pieces know nothing of each other; this module wires them. The inner loops get the wheel
-odometry (v, w) from the encoders, as on a real robot. Every random draw comes from
-``numpy.random.Generator`` streams spawned from the scenario's seed (``MeasurementStream``).
+The inner loops get the wheel odometry (v, w) from the encoders, as on a real robot. Every
+random draw comes from ``numpy.random.Generator`` streams spawned from the scenario's seed
+(``MeasurementStream``). ``twmr_mj.lockstep.engine`` is this loop's batched twin: a change of
+the step's semantics must be made there too (tests/test_lockstep_*.py compare them).
 """
 
 from __future__ import annotations
@@ -30,49 +41,36 @@ import signal
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
 
+from twmr_mj import plugins
+from twmr_mj.actuator import Actuator, Drive, traction_limit
 from twmr_mj.analytic_plant import AnalyticPlant
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.controllers.backstepping import Backstepping
 from twmr_mj.controllers.fuzzy import FuzzySlidingTerm
 from twmr_mj.controllers.sliding import BFSMC, BSMC, PIVelocity
 from twmr_mj.estimator import EKF
+from twmr_mj.frames import FRAME_FIELDS, FRAME_INDEX, Recorder, TraceRecorder
 from twmr_mj.metrics import MetricsAccumulator
 from twmr_mj.params import RobotParams
 from twmr_mj.plant import Plant
+from twmr_mj.plugins import InnerLoop
 from twmr_mj.scenario import Scenario
 
-FRAME_FIELDS = ("t", "x", "y", "theta", "x_r", "y_r", "theta_r", "x_hat", "y_hat", "theta_hat",
-                "z_x", "z_y", "z_theta", "x_e", "y_e", "theta_e", "e", "tau_r", "tau_l",
-                "volt_r", "volt_l", "s1", "s2", "u1", "u2", "v", "w", "v_c", "w_c",
-                "z", "qw", "qx", "qy", "qz", "phi_r", "phi_l", "p_xx", "p_xy", "p_yy",
-                "p_thth", "new_measurement", "saturated")
-"""The fields of one frame handed to recorders, in order (SI units; pose errors in the robot
-frame, eq 4.4; (z, qw..qz) the chassis body's height and orientation quaternion; p_* entries of
-the EKF covariance; new_measurement 1.0 on a step where a pose measurement arrived)."""
-FRAME_INDEX = {name: i for i, name in enumerate(FRAME_FIELDS)}
+__all__ = ["FRAME_FIELDS", "FRAME_INDEX", "INTERRUPTED", "Actuator", "InnerLoop",
+           "MeasurementStream", "Pipeline", "Recorder", "RobotParams", "RunDiverged",
+           "RunInterrupted", "RunResult", "TraceRecorder", "build", "finish", "make_controllers",
+           "make_inner_loop", "run", "steps", "traction_limit"]
 
-
-class Recorder(Protocol):
-    """A sink for frames: the trace, the rerun logger, the MCAP writer.
-
-    ``rate`` is the wanted frame rate [Hz] (None: every control step). The loop calls
-    ``open`` before the first step, ``write`` with a tuple in ``FRAME_FIELDS`` order at that
-    rate, and ``close`` exactly once at the end, also when the run stops early or is
-    interrupted (so a recording is always finalised).
-    """
-
-    rate: float | None
-
-    def open(self, scenario: Scenario, plant: Plant) -> None: ...
-
-    def write(self, frame: tuple[float, ...]) -> None: ...
-
-    def close(self, result: RunResult | None) -> None: ...
+Status = Literal["completed", "stopped", "interrupted"]
+INTERRUPTED = "interrupted (Ctrl-C)"
+"""The stop reason of an interrupted run (``RunResult.status`` is ``"interrupted"``)."""
+REF_BLOCK = 1000
+"""Control steps per vectorised reference evaluation (bounded memory on long runs)."""
 
 
 class MeasurementStream:
@@ -132,28 +130,6 @@ class MeasurementStream:
         return self._enc_rows[j]
 
 
-class TraceRecorder:
-    """Keeps frames in memory as columns (for plots and tests)."""
-
-    def __init__(self, rate: float | None) -> None:
-        self.rate = rate
-        self.rows: list[tuple[float, ...]] = []
-
-    def open(self, scenario: Scenario, plant: Plant) -> None:
-        self.rows = []
-
-    def write(self, frame: tuple[float, ...]) -> None:
-        self.rows.append(frame)
-
-    def close(self, result: RunResult | None) -> None:
-        pass
-
-    def columns(self) -> dict[str, np.ndarray]:
-        if not self.rows:
-            return {}
-        return dict(zip(FRAME_FIELDS, np.array(self.rows).T, strict=True))
-
-
 class RunDiverged(RuntimeError):
     """The run stopped early: non-finite state, MuJoCo warning or tracking error bound."""
 
@@ -166,30 +142,19 @@ class RunDiverged(RuntimeError):
         self.last_good = last_good
 
 
-INTERRUPTED = "interrupted (Ctrl-C)"
-REF_BLOCK = 1000
-"""Control steps per vectorised reference evaluation (bounded memory on long runs)."""
-
-
 class RunInterrupted(RunDiverged):
     """Ctrl-C during a run: recorders closed, ``.result`` holds the metrics so far."""
 
 
-class InnerLoop(Protocol):
-    s1: float
-    s2: float
-    u1: float
-    u2: float
-
-    def torque(self, v_c: float, w_c: float, v_c_dot: float, w_c_dot: float, v: float,
-               w: float) -> tuple[float, float]: ...
-
-    def notify_saturation(self, saturated: bool) -> None: ...
-
-
 @dataclass
 class RunResult:
-    """What a run produced."""
+    """What a run produced.
+
+    ``status``: ``"completed"``, ``"stopped"`` (``stop_reason`` says why: non-finite state,
+    MuJoCo warning, tracking error bound) or ``"interrupted"`` (Ctrl-C). ``t_stop`` is the
+    simulated time reached, ``last_good`` the last finite pose seen before a non-finite stop
+    (else the start pose).
+    """
 
     scenario: Scenario
     metrics: dict[str, float]
@@ -197,6 +162,28 @@ class RunResult:
     trace: dict[str, np.ndarray] = field(default_factory=dict)
     completed: bool = True
     stop_reason: str = ""
+    status: Status = "completed"
+    t_stop: float = math.nan
+    last_good: tuple[float, float, float] | None = None
+
+    @property
+    def interrupted(self) -> bool:
+        return self.status == "interrupted"
+
+    @property
+    def message(self) -> str:
+        """``run stopped at t = ... s: reason`` (the exception text), or "" if completed."""
+        return "" if self.completed else f"run stopped at t = {self.t_stop:.3f} s: " \
+            f"{self.stop_reason}"
+
+    def raise_for_status(self) -> RunResult:
+        """Self if completed; else raise ``RunInterrupted`` / ``RunDiverged`` (the
+        behaviour of ``run``'s default)."""
+        if self.status == "interrupted":
+            raise RunInterrupted(self.t_stop, self.stop_reason, self, self.last_good)
+        if self.status == "stopped":
+            raise RunDiverged(self.t_stop, self.stop_reason, self, self.last_good)
+        return self
 
     def summary(self) -> dict[str, Any]:
         return {"scenario": self.scenario.name, "controller": self.scenario.controller,
@@ -206,149 +193,226 @@ class RunResult:
                 "metrics": self.metrics, "counts": self.counts}
 
 
+# ---- build -----------------------------------------------------------------------------------
 def make_inner_loop(sc: Scenario, nominal: RobotParams) -> InnerLoop:
     """The scenario's inner loop on the nominal model."""
-    g = sc.gains[sc.controller]
+    return make_controllers(sc, nominal)[1]
+
+
+Command = Callable[..., tuple[float, ...]]
+"""``command(x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot, x, y, th, v, w)`` -> (v_c, w_c,
+v_c_dot, w_c_dot, ...): the outer loop (backstepping, eq 4.18, or a plug-in's)."""
+
+
+def make_controllers(sc: Scenario, nominal: RobotParams) -> tuple[Command, InnerLoop]:
+    """The scenario's outer loop command and inner loop, on the nominal model."""
+    g = sc.gains.get(sc.controller, {})
     dt = sc.control_dt
+    command: Command = Backstepping(**sc.gains["backstepping"]).command
+    inner: Any
     if sc.controller == "bsmc":
-        return BSMC(g["beta_v"], g["beta_w"], g["k_v"], g["k_w"], g["alpha"], dt, model=nominal)
-    if sc.controller == "bfsmc":
+        inner = BSMC(g["beta_v"], g["beta_w"], g["k_v"], g["k_w"], g["alpha"], dt,
+                     model=nominal)
+    elif sc.controller == "bfsmc":
         u1 = FuzzySlidingTerm(g["k_s_v"], g["k_sdot_v"], g["k_u_v"])
         u2 = FuzzySlidingTerm(g["k_s_w"], g["k_sdot_w"], g["k_u_w"])
-        return BFSMC(g["beta_v"], g["beta_w"], u1.fast, u2.fast, dt, model=nominal)
-    return _PIAdapter(PIVelocity(g["kp_v"], g["ki_v"], g["kp_w"], g["ki_w"], dt, model=nominal))
-
-
-class _PIAdapter:
-    """PIVelocity seen through the InnerLoop protocol (no surfaces: they read as 0)."""
-
-    def __init__(self, pi: PIVelocity) -> None:
-        self._pi = pi
-        self.s1 = self.s2 = self.u1 = self.u2 = 0.0
-        self.torque = pi.torque
-        self.notify_saturation = pi.notify_saturation
-
-
-def run(sc: Scenario, *, trace_every: float | None = None,
-        progress: Callable[[float], None] | None = None,
-        plant_params: RobotParams | None = None,
-        recorders: Sequence[Recorder] = (),
-        physics: str = "mujoco") -> RunResult:
-    """Run one scenario.
-
-    Args:
-        sc: the scenario.
-        trace_every: keep a time series sample every this many seconds (None: no trace).
-        progress: called with the fraction done, about 100 times per run.
-        plant_params: the MuJoCo plant's parameters (default: the nominal ones; the controllers
-            always keep the nominal ``RobotParams()``).
-        recorders: sinks that get a frame at their own rate (see ``Recorder``).
-        physics: ``"mujoco"`` (default) or ``"analytic"``: the thesis-style analytic plant
-            (``twmr_mj.analytic_plant``, simplified model eq 3.35-3.38, RK4), for comparison.
-
-    Returns:
-        The metrics and counts (and the trace if asked).
-
-    Raises:
-        RunDiverged: the state turned non-finite, MuJoCo warned, or the tracking error passed
-            ``limits.max_error``; ``.result`` holds the metrics up to that time.
-    """
-    nominal = RobotParams()
-    plant: Plant | AnalyticPlant
-    if physics == "mujoco":
-        plant = Plant(plant_params or sc.plant_params())
-        physics_step = functools.partial(mujoco.mj_step, plant.model, plant.data, sc.n_substeps)
-    elif physics == "analytic":
-        plant = AnalyticPlant(plant_params or sc.plant_params(), "simplified", sc.physics_dt)
-        physics_step = functools.partial(plant.step, sc.n_substeps)
+        inner = BFSMC(g["beta_v"], g["beta_w"], u1.fast, u2.fast, dt, model=nominal)
+    elif sc.controller == "pi":
+        inner = _Surfaceless(PIVelocity(g["kp_v"], g["ki_v"], g["kp_w"], g["ki_w"], dt,
+                                        model=nominal))
     else:
-        raise ValueError(f"physics = {physics!r}: expected mujoco or analytic")
-    model, data = plant.model, plant.data
-    if abs(model.opt.timestep - sc.physics_dt) > 0:
-        model.opt.timestep = sc.physics_dt
+        key = plugins.gains_key(sc.controller)
+        ctl = plugins.make(sc.controller, sc.gains.get(key, {}), dt, nominal)
+        if isinstance(ctl, plugins.OuterLoop):
+            command = _seven(ctl.command)
+
+        inner = ctl if all(hasattr(ctl, a) for a in ("s1", "s2", "u1", "u2")) \
+            else _Surfaceless(ctl)
+    return command, inner
+
+
+def _seven(own: Command) -> Command:
+    """A plug-in's (v_c, w_c, v_c_dot, w_c_dot) command padded to the 7 values the loop
+    unpacks (backstepping's also gives the robot-frame errors)."""
+    def command(*args: float) -> tuple[float, ...]:
+        v_c, w_c, v_c_dot, w_c_dot = own(*args)[:4]
+        return v_c, w_c, v_c_dot, w_c_dot, 0.0, 0.0, 0.0
+    return command
+
+
+class _Surfaceless:
+    """An inner loop without sliding surfaces seen through the frame fields (they read 0)."""
+
+    def __init__(self, inner: Any) -> None:
+        self._inner = inner
+        self.s1 = self.s2 = self.u1 = self.u2 = 0.0
+        self.torque = inner.torque
+        self.notify_saturation = inner.notify_saturation
+
+
+@dataclass
+class Pipeline:
+    """Everything one run's control loop needs, wired by ``build`` (nothing here is hot)."""
+
+    sc: Scenario
+    nominal: RobotParams
+    plant: Plant | AnalyticPlant
+    physics_step: Callable[[], None]
+    reference_rows: Callable[[int], list[list[float]]]
+    command: Command
+    inner: InnerLoop
+    ekf: EKF
+    metrics: MetricsAccumulator
+    actuator: Actuator
+    drive: Drive
+    measurements: MeasurementStream
+    sinks: list[Recorder]
+    strides: list[int]
+    trace: TraceRecorder | None
+    progress: Callable[[float], None] | None
+    n_steps: int
+    meas_every: int
+
+
+def build(sc: Scenario, *, trace_every: float | None = None,
+          progress: Callable[[float], None] | None = None,
+          plant_params: RobotParams | None = None, recorders: Sequence[Recorder] = (),
+          physics: str = "mujoco") -> Pipeline:
+    """Wire one run (the arguments are ``run``'s); the plant is reset to the start pose."""
+    nominal = RobotParams()
+    plant = _make_plant(sc, plant_params or sc.plant_params(), physics)
     ref = sc.make_reference()
     x0r, y0r, th0r = ref.initial_pose()
     dx, dy, dth = sc.initial_offset
     plant.reset(x0r + dx, y0r + dy, th0r + dth)
-
-    outer = Backstepping(**sc.gains["backstepping"])
-    inner = make_inner_loop(sc, nominal)
+    command, inner = make_controllers(sc, nominal)
     sig = sc.pose_noise_std
     ekf = EKF(sc.ekf["sigma_v"], sc.ekf["sigma_w"], max(sig[0], 1e-6), max(sig[1], 1e-6),
               max(sig[2], 1e-6), x0=plant.pose(),
               gate=sc.ekf["gate"] if sc.ekf["gate"] > 0 else None,
               reacquire_after=int(sc.ekf.get("reacquire_after", 0)))
-    metrics = MetricsAccumulator(sc.control_dt, steady_from=sc.duration / 2)
-
     torque_mode = sc.plant == "torque"
     if torque_mode:  # ideal torques: switch the motors off, drive the joints directly
-        model.actuator_gainprm[:] = 0.0
-        model.actuator_biasprm[:] = 0.0
-    dof_r, dof_l = plant._wheel_qvel
-    model.dof_frictionloss[dof_r], model.dof_frictionloss[dof_l] = sc.friction
+        plant.disable_motors()
+    plant.set_wheel_friction(*sc.friction)
+    faults = sc.faults
+    # the floor's traction limit only exists where there is a floor (not in the analytic plant)
+    actuator = Actuator(nominal, torque_mode=torque_mode,
+                        voltage_limit=(faults["voltage_limit_right"],
+                                       faults["voltage_limit_left"]),
+                        torque_limit=traction_limit(nominal) if physics == "mujoco"
+                        else math.inf)
+    dof_r, dof_l = plant.wheel_dofs
+    dt = sc.control_dt
+    n_steps = round(sc.duration / dt)
+    meas_every = max(1, round(1.0 / (sc.pose_rate * dt)))
+    trace = TraceRecorder(1.0 / trace_every) if trace_every else None
+    sinks = [*recorders, *([trace] if trace is not None else [])]
+    if recorders and not isinstance(plant, Plant):
+        raise ValueError("recorders need the MuJoCo plant (physics='mujoco')")
+    sample_array = ref.sample_array
+
+    def reference_rows(k: int) -> list[list[float]]:  # REF_BLOCK rows from step k, t = k dt
+        rows: list[list[float]] = sample_array(np.arange(k, min(k + REF_BLOCK, n_steps))
+                                               * dt).tolist()
+        return rows
+
+    return Pipeline(
+        sc=sc, nominal=nominal, plant=plant, physics_step=_physics_step(sc, plant),
+        reference_rows=reference_rows, command=command, inner=inner, ekf=ekf,
+        metrics=MetricsAccumulator(sc.control_dt, steady_from=sc.duration / 2),
+        actuator=actuator,
+        drive=actuator.driver(plant.data.ctrl, plant.data.qfrc_applied, dof_r, dof_l),
+        measurements=MeasurementStream(sc, meas_every), sinks=sinks,
+        strides=[1 if r.rate is None else max(1, round(1.0 / (r.rate * dt))) for r in sinks],
+        trace=trace, progress=progress, n_steps=n_steps, meas_every=meas_every)
+
+
+def _make_plant(sc: Scenario, params: RobotParams, physics: str) -> Plant | AnalyticPlant:
+    plant: Plant | AnalyticPlant
+    if physics == "mujoco":
+        plant = Plant(params)
+    elif physics == "analytic":
+        plant = AnalyticPlant(params, "simplified", sc.physics_dt)
+    else:
+        raise ValueError(f"physics = {physics!r}: expected mujoco or analytic")
+    if abs(plant.model.opt.timestep - sc.physics_dt) > 0:
+        plant.model.opt.timestep = sc.physics_dt
+    return plant
+
+
+def _physics_step(sc: Scenario, plant: Plant | AnalyticPlant) -> Callable[[], None]:
+    """n_substeps physics steps, as one call without arguments."""
+    if isinstance(plant, Plant):
+        return functools.partial(mujoco.mj_step, plant.model, plant.data, sc.n_substeps)
+    return functools.partial(plant.step, sc.n_substeps)
+
+
+# ---- step ------------------------------------------------------------------------------------
+@dataclass
+class _Stop:
+    """How ``steps`` ended: the last step index k, its time, and a reason ("" = completed)."""
+
+    k: int
+    t: float
+    reason: str
+    interrupted: bool
+    last_good: tuple[float, float, float]
+    n_measurements: int
+    n_dropped: int
+    n_outliers: int
+
+
+def steps(p: Pipeline) -> _Stop:
+    """The control loop (hot: everything is a local, the step body is written out)."""
+    sc, plant = p.sc, p.plant
+    data = plant.data
+    dof_r, dof_l = plant.wheel_dofs
     td_step, td_until, td_amp, td_omega = sc.torque_disturbance
     has_torque_dist = bool(td_step or td_amp)
     fx, fx_start, fx_end, fy, fy_start, fy_end = sc.force_disturbance
     has_force = bool(fx or fy)
     slip_vx, slip_x0, slip_x1, slip_vy, slip_y0, slip_y1 = sc.slip_disturbance
     has_slip = bool(slip_vx or slip_vy)
-    xfrc = data.xfrc_applied[plant.chassis_id]
-    qp_wheel_r, qp_wheel_l = plant._wheel_qpos
-    qp_root = plant._root_qpos
-    N, kt, kb, Ra = nominal.gear_ratio, nominal.kt, nominal.kb, nominal.Ra
-    faults = sc.faults
-    v_max_r = faults["voltage_limit_right"] or nominal.supply_voltage
-    v_max_l = faults["voltage_limit_left"] or nominal.supply_voltage
-    R, L = nominal.R, nominal.L
-    volt_per_torque = Ra / (N * kt)
-    # the floor's traction limit only exists where there is a floor (not in the analytic plant)
-    tau_max = traction_limit(nominal) if physics == "mujoco" else math.inf
-    emf = kb * N
-
+    xfrc = plant.chassis_wrench()
+    qp_root = plant.root_qpos_adr
+    R, L = p.nominal.R, p.nominal.L  # odometry on the controllers' model
     dt = sc.control_dt
-    n_steps = round(sc.duration / dt)
-    meas_every = max(1, round(1.0 / (sc.pose_rate * dt)))
+    n_steps, meas_every = p.n_steps, p.meas_every
     enc_std = sc.encoder_noise_std
     max_error = sc.max_error
     max_error_sq = max_error * max_error
-    estimator = sc.estimator
-    trace = TraceRecorder(1.0 / trace_every) if trace_every else None
-    sinks = [*recorders, *([trace] if trace is not None else [])]
-    strides = [1 if r.rate is None else max(1, round(1.0 / (r.rate * dt))) for r in sinks]
+    sinks, strides = p.sinks, p.strides
     frame_stride = math.gcd(*strides) if sinks else 0
-    if recorders and not isinstance(plant, Plant):
-        raise ValueError("recorders need the MuJoCo plant (physics='mujoco')")
-    for r in sinks:
-        r.open(sc, plant)  # type: ignore[arg-type]  # only the trace sees the analytic plant
+    progress = p.progress
     progress_stride = max(1, n_steps // 100)
-    measurements = MeasurementStream(sc, meas_every)
-    saturated_steps = sat_right = sat_left = 0
-    qpos, qvel, ctrl, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
+    measurements = p.measurements
+    qpos, qvel, qfrc = data.qpos, data.qvel, data.qfrc_applied
     n_dropped = n_outliers = 0
-    nan_step = round(faults["nan_at"] / dt) if faults["nan_at"] > 0 else -1
+    nan_step = round(sc.faults["nan_at"] / dt) if sc.faults["nan_at"] > 0 else -1
     q_good = qpos.tolist()  # the last state that was finite
     last_good: tuple[float, float, float] = plant.pose()
     half_r, r_over_2l = 0.5 * R, R / (2.0 * L)
     z = plant.pose()
     counts_meas = 0
     isfinite = math.isfinite
-    cos, sin, atan2, hypot = math.cos, math.sin, math.atan2, math.hypot
+    atan2, hypot, sin = math.atan2, math.hypot, math.sin
     # The reference in blocks: one vectorised evaluation per REF_BLOCK steps (t = k dt exactly)
-    sample_array = ref.sample_array
+    reference_rows = p.reference_rows
     block_start = 0
-    ref_rows = sample_array(np.arange(0, min(REF_BLOCK, n_steps)) * dt).tolist()
-    command = outer.command
+    ref_rows = reference_rows(0)
+    command, inner, drive, physics_step = p.command, p.inner, p.drive, p.physics_step
     torque = inner.torque
     notify = inner.notify_saturation
-    update_metrics = metrics.update
+    update_metrics = p.metrics.update
+    ekf = p.ekf
     ekf_predict, ekf_update = ekf.predict, ekf.update
-    use_ekf, use_measurement = estimator == "ekf", estimator == "measurement"
+    use_ekf, use_measurement = sc.estimator == "ekf", sc.estimator == "measurement"
+    warning_count = plant.warning_count
     t = 0.0
     k = 0
-    result: RunResult | None = None
     reason = ""
     interrupted = False
-    previous_handler = None
     try:
         for k in range(n_steps):
             t = k * dt
@@ -357,7 +421,7 @@ def run(sc: Scenario, *, trace_every: float | None = None,
             x, y = q[qp_root], q[qp_root + 1]
             qw, qx, qy, qz = q[qp_root + 3], q[qp_root + 4], q[qp_root + 5], q[qp_root + 6]
             th = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-            if k == nan_step:
+            if k == nan_step:  # faults.nan_at: a non-finite wheel speed (tests the stop path)
                 qvel[dof_r] = math.nan
                 qv = qvel.tolist()
             if not isfinite(x + y + th + qv[dof_r] + qv[dof_l]):  # NaN and inf propagate
@@ -400,7 +464,7 @@ def run(sc: Scenario, *, trace_every: float | None = None,
             if j == REF_BLOCK:
                 block_start = k
                 j = 0
-                ref_rows = sample_array(np.arange(k, min(k + REF_BLOCK, n_steps)) * dt).tolist()
+                ref_rows = reference_rows(k)
             x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot = ref_rows[j]
             v_c, w_c, v_c_dot, w_c_dot, _, _, _ = command(x_r, y_r, th_r, v_r, w_r, v_r_dot,
                                                           w_r_dot, xh, yh, thh, v, w)
@@ -415,52 +479,13 @@ def run(sc: Scenario, *, trace_every: float | None = None,
             if has_force:
                 xfrc[0] = fx if fx_start <= t <= fx_end else 0.0
                 xfrc[1] = fy if fy_start <= t <= fy_end else 0.0
-            # actuator
-            if torque_mode:
-                sat = False
-                if tau_r > tau_max or tau_r < -tau_max:
-                    tau_r = tau_max if tau_r > 0 else -tau_max
-                    sat = True
-                    sat_right += 1
-                if tau_l > tau_max or tau_l < -tau_max:
-                    tau_l = tau_max if tau_l > 0 else -tau_max
-                    sat = True
-                    sat_left += 1
-                saturated_steps += sat
-                qfrc[dof_r] = tau_r + tau_d
-                qfrc[dof_l] = tau_l + tau_d
-                vr = vl = 0.0
-            else:
-                vr = volt_per_torque * tau_r + emf * phr_m
-                vl = volt_per_torque * tau_l + emf * phl_m
-                sat = False
-                if vr > v_max_r or vr < -v_max_r:
-                    vr = v_max_r if vr > 0 else -v_max_r
-                    sat = True
-                    sat_right += 1
-                if vl > v_max_l or vl < -v_max_l:
-                    vl = v_max_l if vl > 0 else -v_max_l
-                    sat = True
-                    sat_left += 1
-                ctrl[0] = vr
-                ctrl[1] = vl
-                if sat:
-                    # the torque actually delivered (at the measured speed), for the metrics
-                    tau_r = (vr - emf * phr_m) / volt_per_torque
-                    tau_l = (vl - emf * phl_m) / volt_per_torque
-                    saturated_steps += 1
+            tau_r, tau_l, vr, vl, sat = drive(tau_r, tau_l, phr_m, phl_m, tau_d)
             notify(sat)
             update_metrics(t, x, y, th, x_r, y_r, th_r, tau_r, tau_l, sat)
             if frame_stride and k % frame_stride == 0:
-                xe_w, ye_w = x_r - x, y_r - y
-                pc = ekf.covariance
-                frame = (t, x, y, th, x_r, y_r, th_r, xh, yh, thh, z[0], z[1], z[2],
-                         cos(th) * xe_w + sin(th) * ye_w, -sin(th) * xe_w + cos(th) * ye_w,
-                         math.remainder(th_r - th, 2 * math.pi), hypot(xe_w, ye_w),
-                         tau_r, tau_l, vr, vl, inner.s1, inner.s2, inner.u1, inner.u2,
-                         v, w, v_c, w_c, q[qp_root + 2], qw, qx, qy, qz,
-                         q[qp_wheel_r], q[qp_wheel_l], float(pc[0, 0]), float(pc[0, 1]),
-                         float(pc[1, 1]), float(pc[2, 2]), float(have_z), float(sat))
+                frame = _frame(t, q, qp_root, th, (x_r, y_r, th_r), (xh, yh, thh), z,
+                               (tau_r, tau_l, vr, vl), inner, (v, w, v_c, w_c), plant,
+                               ekf.covariance, have_z, sat)
                 for sink, stride in zip(sinks, strides, strict=True):
                     if k % stride == 0:
                         sink.write(frame)
@@ -476,41 +501,106 @@ def run(sc: Scenario, *, trace_every: float | None = None,
             physics_step()
             if progress is not None and k % progress_stride == 0:
                 progress(k / n_steps)
-            if k % 1000 == 999 and plant.warning_count():
+            if k % 1000 == 999 and warning_count():
                 reason = _warning_text(plant)
                 break
     except KeyboardInterrupt:
         reason = INTERRUPTED
         interrupted = True
-        previous_handler = _second_interrupt_exits()
-    except BaseException:
-        for sink in sinks:
-            sink.close(None)
-        raise
+    return _Stop(k, t, reason, interrupted, last_good, counts_meas, n_dropped, n_outliers)
+
+
+def _frame(t: float, q: list[float], a: int, th: float, ref: tuple[float, float, float],
+           est: tuple[float, float, float], z: tuple[float, float, float],
+           act: tuple[float, float, float, float], inner: Any,
+           vel: tuple[float, float, float, float], plant: Plant | AnalyticPlant,
+           pc: np.ndarray, have_z: bool, sat: bool) -> tuple[float, ...]:
+    """One frame in ``FRAME_FIELDS`` order (eq 4.4 errors in the robot frame)."""
+    x, y = q[a], q[a + 1]
+    x_r, y_r, th_r = ref
+    xe_w, ye_w = x_r - x, y_r - y
+    cos, sin = math.cos, math.sin
+    wr, wl = plant.wheel_qpos_adr
+    return (t, x, y, th, x_r, y_r, th_r, *est, *z,
+            cos(th) * xe_w + sin(th) * ye_w, -sin(th) * xe_w + cos(th) * ye_w,
+            math.remainder(th_r - th, 2 * math.pi), math.hypot(xe_w, ye_w),
+            *act, inner.s1, inner.s2, inner.u1, inner.u2, *vel,
+            q[a + 2], q[a + 3], q[a + 4], q[a + 5], q[a + 6], q[wr], q[wl],
+            float(pc[0, 0]), float(pc[0, 1]), float(pc[1, 1]), float(pc[2, 2]),
+            float(have_z), float(sat))
+
+
+# ---- finish ----------------------------------------------------------------------------------
+def finish(p: Pipeline, stop: _Stop) -> RunResult:
+    """Close the sinks (once, with the result) and say how the run ended."""
+    plant, ekf, act = p.plant, p.ekf, p.actuator
+    reason = stop.reason
+    previous_handler = _second_interrupt_exits() if stop.interrupted else None
     if not reason and plant.warning_count():
         reason = _warning_text(plant)
-    if progress is not None:
-        progress(1.0)
+    if p.progress is not None:
+        p.progress(1.0)
+    status: Status = "interrupted" if stop.interrupted else "stopped" if reason else "completed"
     result = RunResult(
-        scenario=sc, metrics=metrics.result(),
-        counts={"steps": k + 1 if reason else n_steps, "saturated_steps": saturated_steps,
+        scenario=p.sc, metrics=p.metrics.result(),
+        counts={"steps": stop.k + 1 if reason else p.n_steps,
+                "saturated_steps": act.saturated_steps,
                 "ekf_updates": ekf.n_updates, "ekf_rejected": ekf.n_rejected,
-                "measurements": counts_meas, "mujoco_warnings": plant.warning_count(),
-                "saturated_steps_right": sat_right, "saturated_steps_left": sat_left,
-                "dropped_measurements": n_dropped, "outliers_injected": n_outliers,
+                "measurements": stop.n_measurements, "mujoco_warnings": plant.warning_count(),
+                "saturated_steps_right": act.saturated_right,
+                "saturated_steps_left": act.saturated_left,
+                "dropped_measurements": stop.n_dropped, "outliers_injected": stop.n_outliers,
                 "ekf_predict_only": ekf.n_predict_only,
                 "ekf_reacquired": ekf.n_reacquired},
-        trace=trace.columns() if trace is not None else {},
-        completed=not reason, stop_reason=reason)
-    for sink in sinks:
+        trace=p.trace.columns() if p.trace is not None else {},
+        completed=not reason, stop_reason=reason, status=status,
+        t_stop=stop.t if reason else p.sc.duration, last_good=stop.last_good)
+    for sink in p.sinks:
         sink.close(result)
     if previous_handler is not None:
         signal.signal(signal.SIGINT, previous_handler)
-    if interrupted:
-        raise RunInterrupted(t, reason, result, last_good)
-    if reason:
-        raise RunDiverged(t, reason, result, last_good)
     return result
+
+
+def run(sc: Scenario, *, trace_every: float | None = None,
+        progress: Callable[[float], None] | None = None,
+        plant_params: RobotParams | None = None,
+        recorders: Sequence[Recorder] = (),
+        physics: str = "mujoco", raise_on_stop: bool = True) -> RunResult:
+    """Run one scenario: ``build``, ``steps``, ``finish``.
+
+    Args:
+        sc: the scenario.
+        trace_every: keep a time series sample every this many seconds (None: no trace).
+        progress: called with the fraction done, about 100 times per run.
+        plant_params: the MuJoCo plant's parameters (default: the nominal ones; the controllers
+            always keep the nominal ``RobotParams()``).
+        recorders: sinks that get a frame at their own rate (see ``Recorder``).
+        physics: ``"mujoco"`` (default) or ``"analytic"``: the thesis-style analytic plant
+            (``twmr_mj.analytic_plant``, simplified model eq 3.35-3.38, RK4), for comparison.
+        raise_on_stop: raise for a run that did not complete (default, as before); False
+            returns the ``RunResult`` whatever its ``status``.
+
+    Returns:
+        The metrics and counts (and the trace if asked), with ``status``.
+
+    Raises:
+        RunDiverged: (``raise_on_stop``) the state turned non-finite, MuJoCo warned, or the
+            tracking error passed ``limits.max_error``; ``.result`` holds the metrics up to
+            that time. ``RunInterrupted`` (a subclass) after Ctrl-C.
+    """
+    p = build(sc, trace_every=trace_every, progress=progress, plant_params=plant_params,
+              recorders=recorders, physics=physics)
+    for r in p.sinks:
+        r.open(sc, p.plant)  # type: ignore[arg-type]  # only the trace sees the analytic plant
+    try:
+        stop = steps(p)
+    except BaseException:
+        for sink in p.sinks:
+            sink.close(None)
+        raise
+    result = finish(p, stop)
+    return result.raise_for_status() if raise_on_stop else result
 
 
 def _second_interrupt_exits() -> Any:
@@ -525,11 +615,6 @@ def _second_interrupt_exits() -> Any:
 def _pose_of(q: list[float], a: int) -> tuple[float, float, float]:
     """(x, y, yaw) from a qpos list whose free joint starts at index a."""
     return q[a], q[a + 1], yaw_from_quat_wxyz(q[a + 3], q[a + 4], q[a + 5], q[a + 6])
-
-
-def traction_limit(p: RobotParams, mu: float = 1.0, g: float = 9.81) -> float:
-    """Largest wheel torque the floor can take without slip, mu N_w R [N m] (static load)."""
-    return mu * p.m * g * (1.0 - p.d / p.caster_x) / 2.0 * p.R
 
 
 def _warning_text(plant: Plant | AnalyticPlant) -> str:

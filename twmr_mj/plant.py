@@ -177,6 +177,38 @@ class Plant:
         g = self.params.gear_ratio
         return float(f[self._motor[0]] * g), float(f[self._motor[1]] * g)
 
+    # ---- layout and switches the run pipeline uses (one definition for both plants) ------
+    @property
+    def root_qpos_adr(self) -> int:
+        """Index of the free joint in ``qpos``: x, y, z, qw, qx, qy, qz from here."""
+        return int(self._root_qpos)
+
+    @property
+    def wheel_qpos_adr(self) -> tuple[int, int]:
+        """Indices of (phi_R, phi_L) in ``qpos``."""
+        return int(self._wheel_qpos[0]), int(self._wheel_qpos[1])
+
+    @property
+    def wheel_dofs(self) -> tuple[int, int]:
+        """Indices of (phi_R_dot, phi_L_dot) in ``qvel`` (and of the wheel joints in
+        ``qfrc_applied``)."""
+        return int(self._wheel_qvel[0]), int(self._wheel_qvel[1])
+
+    def chassis_wrench(self) -> NDArray[np.float64]:
+        """The chassis's applied world-frame wrench (force, torque) row, live."""
+        row: NDArray[np.float64] = self.data.xfrc_applied[self.chassis_id]
+        return row
+
+    def set_wheel_friction(self, right: float, left: float) -> None:
+        """Coulomb friction torque on each wheel joint [N m]."""
+        self.model.dof_frictionloss[self._wheel_qvel[0]] = right
+        self.model.dof_frictionloss[self._wheel_qvel[1]] = left
+
+    def disable_motors(self) -> None:
+        """Switch the DC motors off (the ideal-torque plant drives the joints directly)."""
+        self.model.actuator_gainprm[:] = 0.0
+        self.model.actuator_biasprm[:] = 0.0
+
     # ---- inputs and stepping -------------------------------------------------------------
     def set_voltage(self, v_right: float, v_left: float) -> None:
         """Armature voltages [V] (MuJoCo clamps them to +/- supply_voltage)."""

@@ -10,7 +10,8 @@ Keys (units in brackets; defaults in ``DEFAULTS``)::
     name, description                       text
     trajectory                              circle | infinity | stair | spiral | square
     duration                                [s] > 0
-    controller                              bsmc | bfsmc | pi
+    controller                              bsmc | bfsmc | pi | an installed plug-in's name
+                                            | package.module:Class (twmr_mj.plugins)
     estimator                               ekf | measurement | truth (pose the controller uses)
     plant                                   voltage (DC motors, supply limit) | torque (ideal)
     seed                                    int >= 0, seeds every random draw of the run
@@ -21,6 +22,8 @@ Keys (units in brackets; defaults in ``DEFAULTS``)::
     [gains.bsmc] beta_v, beta_w, k_v, k_w, alpha                               eq 4.23-4.33
     [gains.bfsmc] beta_v, beta_w, k_s_v, k_sdot_v, k_u_v, k_s_w, k_sdot_w, k_u_w   eq 4.42
     [gains.pi] kp_v, ki_v, kp_w, ki_w        the conventional PI velocity loop
+    [gains.<plug-in>] name = number, ...     a plug-in controller's keyword arguments; the
+                                            table is named by its entry point or class name
     [sensors] pose_rate [Hz], pose_noise_std [m, m, rad], encoder_noise_std [rad/s]
     [ekf] sigma_v [m/s], sigma_w [rad/s], gate (NIS threshold, 0 = no gate),
           reacquire_after (restart from the measurement after this many consecutive gate
@@ -71,7 +74,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from twmr_mj import paths, references
+from twmr_mj import paths, plugins, references
 from twmr_mj.params import ParameterError, RobotParams
 
 SCENARIO_DIR = paths.scenarios_dir()
@@ -148,7 +151,10 @@ SCHEMA: dict[str, Any] = {
     "description": (str, None, "a string"),
     "trajectory": _one_of(tuple(references.REFERENCES)),
     "duration": _POSITIVE,
-    "controller": _one_of(CONTROLLERS),
+    "controller": (str, lambda x: x in CONTROLLERS or ":" in x or x in plugins.entry_points(),
+                   f"one of {', '.join(CONTROLLERS)}, an installed plug-in controller "
+                   f"({', '.join(plugins.entry_points()) or 'none installed'}) or "
+                   "package.module:Class"),
     "estimator": _one_of(ESTIMATORS),
     "plant": _one_of(PLANT_MODES),
     "seed": (int, _nonneg, "an integer >= 0"),
@@ -271,6 +277,32 @@ def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _is_plugin_gains(key: str, data: Mapping[str, Any]) -> bool:
+    """A ``[gains.<key>]`` table for a plug-in controller: the scenario's plug-in's key, an
+    installed plug-in's name, or a class name (capitalised); lowercase typos of the built-in
+    tables stay errors."""
+    controller = data.get("controller")
+    own = isinstance(controller, str) and not plugins.is_builtin(controller) \
+        and plugins.gains_key(controller) == key
+    return own or key in plugins.entry_points() or key[:1].isupper()
+
+
+def _validate_scenario(data: Mapping[str, Any], where: str) -> None:
+    """``_validate`` against SCHEMA, with plug-in gains tables allowed (finite numbers)."""
+    gains = data.get("gains")
+    if isinstance(gains, Mapping):
+        extra = {k: v for k, v in gains.items()
+                 if k not in SCHEMA["gains"] and _is_plugin_gains(k, data)}
+        for key, table in extra.items():
+            if not isinstance(table, Mapping):
+                raise ScenarioError(f"{where}: key 'gains.{key}': expected a table, "
+                                    f"got {table!r}")
+            _validate(table, dict.fromkeys(table, _ANY_NUMBER), where, f"gains.{key}.")
+        if extra:
+            data = {**data, "gains": {k: v for k, v in gains.items() if k not in extra}}
+    _validate(data, SCHEMA, where)
+
+
 def _validate(data: Mapping[str, Any], schema: Mapping[str, Any], where: str,
               prefix: str = "") -> None:
     for key, value in data.items():
@@ -365,10 +397,10 @@ def load(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
         raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{where}: cannot read: {exc}") from None
-    _validate(raw, SCHEMA, where)
+    _validate_scenario(raw, where)
     if overrides:
         raw = _apply_overrides(raw, overrides)
-        _validate(raw, SCHEMA, f"{where} (with --set)")
+        _validate_scenario(raw, f"{where} (with --set)")
     base = DEFAULTS
     controller = raw.get("controller", DEFAULTS["controller"])
     gains_file = raw.get("gains_file", {}).get(controller)
@@ -399,7 +431,13 @@ def _load_gains_file(path: Path, controller: str, where: str) -> dict[str, Any]:
 
 def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
     """Validate a complete nested dict (defaults already merged) into a Scenario."""
-    _validate(data, SCHEMA, where)
+    _validate_scenario(data, where)
+    if not plugins.is_builtin(data["controller"]):
+        try:
+            plugins.check_gains(data["controller"],
+                                data["gains"].get(plugins.gains_key(data["controller"]), {}))
+        except plugins.PluginError as exc:
+            raise ScenarioError(f"{where}: key 'controller': {exc}") from None
     timing = data["timing"]
     ratio = timing["control_dt"] / timing["physics_dt"]
     n_sub = round(ratio)

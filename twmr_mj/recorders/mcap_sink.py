@@ -52,7 +52,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 from numpy.typing import NDArray
 
-from twmr_mj.loop import FRAME_FIELDS, FRAME_INDEX
+from twmr_mj.frames import FRAME_FIELDS, FRAME_INDEX
 from twmr_mj.recorders import geometry
 from twmr_mj.recorders.paths import check_output, commit, partial_path
 

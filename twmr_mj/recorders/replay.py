@@ -220,7 +220,7 @@ def _first_line(exc: BaseException) -> str:
 def _send_ours(rep: Replay, session: RerunSession, rate: float) -> int:
     """Feed the recorded frames through ``RerunRecorder`` again (display-rate subsample)."""
     from twmr_mj import scenario as scenario_mod
-    from twmr_mj.loop import FRAME_INDEX
+    from twmr_mj.frames import FRAME_INDEX
     from twmr_mj.plant import Plant
 
     assert rep.mcap is not None

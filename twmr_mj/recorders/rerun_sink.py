@@ -55,7 +55,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from twmr_mj.loop import FRAME_INDEX
+from twmr_mj.frames import FRAME_INDEX
 from twmr_mj.recorders import geometry
 from twmr_mj.recorders.paths import OutputPathError, check_output, commit, partial_path
 
