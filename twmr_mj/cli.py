@@ -219,13 +219,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             print(f"{c + ' (ours)':<{width}} {m['itae']:>11.4g} {m['iae']:>11.4g} "
                   f"{m['ise']:>11.4g} "
                   f"{m['saturation_time']:>14.3f}{partial}")
-        print(f"{'improvement %':<16} {imp[0]:>11.2f} {imp[1]:>11.2f} {imp[2]:>11.2f}")
+        print(f"{'improvement %':<{width}} {imp[0]:>11.2f} {imp[1]:>11.2f} {imp[2]:>11.2f}")
         if thesis:
             for c in ("bsmc", "bfsmc"):
-                print(f"{c + ' (thesis)':<16} " + " ".join(f"{v:>11.4g}" for v in thesis[c]))
+                print(f"{c + ' (thesis)':<{width}} " + " ".join(f"{v:>11.4g}" for v in thesis[c]))
             timp = [_improvement(b, f) for b, f in zip(thesis["bsmc"], thesis["bfsmc"],
                                                          strict=True)]
-            print(f"{'thesis impr. %':<16} {timp[0]:>11.2f} {timp[1]:>11.2f} {timp[2]:>11.2f}")
+            print(f"{'thesis impr. %':<{width}} {timp[0]:>11.2f} {timp[1]:>11.2f} {timp[2]:>11.2f}")
     for line in stopped:
         print(f"twmr-mj: {line}", file=sys.stderr)
     outputs.linger()

@@ -256,11 +256,15 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
 
     With ``engine="batch"`` the tasks go out in contiguous chunks (:func:`chunks`), each run in
     lockstep by one worker (on Dask each chunk is one task); ``on_result`` is still called once
-    per run, as its chunk finishes.
+    per run, as its chunk finishes. The lockstep engine knows only the built-in controllers:
+    tasks whose controller is a plug-in (``twmr_mj.plugins``) run one by one on ``run_task``.
     """
     check_engine(engine)
     if engine == "pool":
         return map_runs(handle, run_task, tasks, on_result=on_result)
+    scalar = [i for i, t in enumerate(tasks) if not _builtin_controller(t)]
+    if scalar:
+        return _split_map(handle, tasks, scalar, on_result, max_chunk)
     workers = handle.workers if isinstance(handle, ExecutorHandle) else default_workers()
     # Chunks of alike runs: the engine steps each (controller, reference) group of a chunk as
     # one slice, so its Python cost per step grows with the number of groups in a chunk.
@@ -277,6 +281,39 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
     results: list[RunOutcome | None] = [None] * len(tasks)
     for (a, b), outs in zip(spans, done, strict=True):
         for i, out in zip(order[a:b], outs, strict=True):
+            results[i] = out
+    return [r for r in results if r is not None]
+
+
+def _builtin_controller(task: RunTask) -> bool:
+    from twmr_mj import plugins
+    from twmr_mj.scenario import DEFAULTS
+
+    return plugins.is_builtin(str(task.scenario.get("controller", DEFAULTS["controller"])))
+
+
+def _split_map(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
+               scalar: list[int], on_result: Callable[[int, RunOutcome], None] | None,
+               max_chunk: int) -> list[RunOutcome]:
+    """``map_outcomes`` with the plug-in tasks (indices ``scalar``) on ``run_task`` and the
+    others on the batch engine, results in task order."""
+    in_scalar = set(scalar)
+    batched = [i for i in range(len(tasks)) if i not in in_scalar]
+
+    def renumber(index: list[int]) -> Callable[[int, RunOutcome], None] | None:
+        if on_result is None:
+            return None
+        callback = on_result
+        return lambda j, out: callback(index[j], out)
+
+    results: list[RunOutcome | None] = [None] * len(tasks)
+    parts = [(scalar, map_runs(handle, run_task, [tasks[i] for i in scalar],
+                               on_result=renumber(scalar)))]
+    if batched:
+        parts.append((batched, map_outcomes(handle, [tasks[i] for i in batched], engine="batch",
+                                            on_result=renumber(batched), max_chunk=max_chunk)))
+    for index, outs in parts:
+        for i, out in zip(index, outs, strict=True):
             results[i] = out
     return [r for r in results if r is not None]
 
