@@ -872,8 +872,9 @@ def _add_study_command(sub: Any) -> None:
     st.add_argument("--protocol", choices=("shared", "thesis", "both"), default="shared",
                     help="shared outer loop (default), each its own (thesis), or both")
     st.add_argument("--outer-from", choices=("auto", "bsmc", "bfsmc"), default="auto",
-                    help="shared protocol: whose outer gains (default: the trajectory's "
-                         "_outer.toml, else BSMC's file)")
+                    help="shared protocol: whose outer gains both controllers get (default: "
+                         "the trajectory's _outer.toml; bsmc / bfsmc: that controller's "
+                         "first-round tune in tuned/own_outer/, else its gains file)")
     st.add_argument("--retune", action="store_true",
                     help="first redo the tuning (shared outer loop, inner loops behind it, 3 "
                          "PSO seeds; twmr_mj.tuning.protocol) into OUT/tuned/, then evaluate "

@@ -11,9 +11,12 @@ Protocols (where the outer loop's backstepping gains k1, k2, k3 come from):
 
 * ``shared`` (default): both inner loops behind one and the same outer loop, so a difference
   is the inner loop's. The gains are ``scenarios/tuned/<trajectory>_outer.toml``'s
-  ``[gains.backstepping]`` if that file exists, else the BSMC gains file's backstepping table
-  (``outer_from="bfsmc"`` takes the BFSMC file's instead: swapping must not flip a verdict).
-  The inner gains are each controller's tuned file's (the scenario's ``[gains_file]``).
+  ``[gains.backstepping]`` if that file exists, else the BSMC gains file's backstepping table.
+  ``outer_from="bsmc"`` / ``"bfsmc"`` gives both controllers the outer loop of that
+  controller's first-round tune (``tuned/own_outer/``, where each controller's outer loop was
+  tuned together with its own inner loop; else that controller's gains file): the outer loop
+  that favoured one of them. Swapping it must not flip a verdict. The inner gains are each
+  controller's tuned file's (the scenario's ``[gains_file]``).
 * ``thesis``: each controller with its own outer loop, tuned jointly with its inner loop (the
   first round's tunes, kept in ``scenarios/tuned/own_outer/``; the scenario's own gains file
   where there is none): the thesis's protocol, reported separately and labelled as such.
@@ -181,9 +184,17 @@ def shared_outer(experiment: exps.StudyExperiment, trajectory: str, outer_from: 
             return ({k: float(v) for k, v in table.items()},
                     f"scenarios/tuned/{outer.name} [gains.backstepping]")
         outer_from = "bsmc"
+    where = _scenario_doc(experiment.scenario).get("gains_file", {}).get(outer_from)
+    own = OWN_OUTER_DIR / Path(where).name if where else None
+    if own is not None and own.is_file():
+        # that controller's first-round tune (outer and inner tuned together): the outer loop
+        # that favoured it, now given to both
+        doc = tomllib.loads(own.read_text(encoding="utf-8"))
+        return ({k: float(v) for k, v in doc["gains"]["backstepping"].items()},
+                f"{outer_from.upper()}'s first-round tune (tuned/own_outer/{own.name}) "
+                "[gains.backstepping], given to both")
     sc = scenario.load(experiment.scenario, [*experiment.overrides, *overrides,
                                              f'controller="{outer_from}"'])
-    where = _scenario_doc(experiment.scenario).get("gains_file", {}).get(outer_from)
     src = (f"the {outer_from.upper()} gains file ({where}) [gains.backstepping]" if where
            else f"the {outer_from.upper()} scenario's backstepping gains (no gains file)")
     return dict(sc.gains["backstepping"]), src
