@@ -1,4 +1,5 @@
-"""Cross-evaluation of the committed tuned gains (scenarios/tuned/) against the hand-set ones.
+"""Cross-evaluation of the first round's tuned gains (scenarios/tuned/own_outer/: each controller
+with its own outer loop, one start) against the hand-set ones.
 
     python tools/eval_tuned.py [--seeds 0,1,2] [--workers 2] [--metric itae]
 
@@ -21,7 +22,7 @@ from twmr_mj import scenario
 from twmr_mj.tuning import batch, gains, tune
 
 NAMES = ("circle", "infinity", "spiral", "square", "stair")
-TUNED = Path(__file__).resolve().parents[1] / "scenarios" / "tuned"
+TUNED = Path(__file__).resolve().parents[1] / "scenarios" / "tuned" / "own_outer"
 
 
 def main() -> None:
