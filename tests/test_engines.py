@@ -93,7 +93,7 @@ def test_batch_engine_on_a_local_dask_cluster() -> None:
 
 
 def test_unknown_engine_is_one_line() -> None:
-    with pytest.raises(batch.BatchError, match="--engine gpu: expected one of batch, pool"):
+    with pytest.raises(batch.BatchError, match="--engine gpu: expected one of auto, batch, pool"):
         batch.map_outcomes(None, [], engine="gpu")  # type: ignore[arg-type]
 
 
@@ -196,3 +196,45 @@ def test_retune_writes_files_a_scenario_can_use(tmp_path: Path) -> None:
     best = r.inner_best("bfsmc")
     assert all(best.best_cost <= x.best_cost for x in r.inner["bfsmc"])
     assert math.isfinite(r.outer_best.best_cost)
+
+
+def test_auto_engine_picks_by_batch_size(monkeypatch: pytest.MonkeyPatch) -> None:
+    """auto: the pool below AUTO_MIN_PER_WORKER runs per worker, the batch engine from there."""
+    used: list[Any] = []
+
+    def fake_map_runs(handle: Any, fn: Any, items: Any, **kw: Any) -> list[Any]:
+        items = list(items)
+        used.append(fn)
+        if fn is batch.run_chunk:
+            return [[f"run{t.tag}" for t in chunk] for chunk in items]
+        return [f"run{t.tag}" for t in items]
+
+    monkeypatch.setattr(batch, "map_runs", fake_map_runs)
+    base = scenario.load("circle", ["duration=0.1"]).as_dict()
+
+    class Handle(batch.ExecutorHandle):
+        pass
+
+    handle = Handle(None, 2, "fake")  # type: ignore[arg-type]
+    few = [batch.RunTask(base, None, i) for i in range(2 * batch.AUTO_MIN_PER_WORKER - 1)]
+    many = [batch.RunTask(base, None, i) for i in range(2 * batch.AUTO_MIN_PER_WORKER)]
+    assert batch.map_outcomes(handle, few, engine="auto") == [f"run{i}" for i in range(len(few))]
+    assert used[-1] is batch.run_task
+    assert batch.map_outcomes(handle, many, engine="auto") == [f"run{i}"
+                                                               for i in range(len(many))]
+    assert used[-1] is batch.run_chunk
+
+
+def test_auto_engine_keeps_per_run_plants_on_the_pool() -> None:
+    """A sweep draws a plant per run: auto sends it to the pool; shared plants to the batch."""
+    base = scenario.load("circle", ["duration=0.1"]).as_dict()
+    n = 2 * batch.AUTO_MIN_PER_WORKER
+    shared = [batch.RunTask(base, None, i) for i in range(n)]
+    assert batch.auto_engine(shared, 2) == "batch"
+    per_run = []
+    for i in range(n):
+        d = dict(base)
+        d["plant_change"] = {"m": 10.0 + 0.01 * i}
+        per_run.append(batch.RunTask(d, None, i))
+    assert batch.auto_engine(per_run, 2) == "pool"
+    assert batch.auto_engine(shared[: n - 1], 2) == "pool"

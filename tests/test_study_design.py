@@ -98,24 +98,41 @@ def test_both_controllers_run_on_the_same_draws() -> None:
                 assert _strip(a.scenario, shared) == _strip(b.scenario, shared)
 
 
-def test_protocols_differ_only_in_the_outer_loop() -> None:
+def test_protocols_take_their_gains_where_they_say() -> None:
+    """shared: both controllers behind spiral_outer.toml's backstepping gains with the inner
+    gains tuned behind it (the scenario's gains files); thesis: each controller's first-round
+    tune, outer and inner (tuned/own_outer/); outer_from=bfsmc: both behind BFSMC's first-round
+    outer loop, the swap that flipped the first round's verdict."""
+    import tomllib
+
+    tuned = scenario.SCENARIO_DIR / "tuned"
+
+    def table(path: str, name: str) -> dict[str, float]:
+        doc = tomllib.loads((tuned / path).read_text())
+        return {k: float(v) for k, v in doc["gains"][name].items()}
+
     cfg = core.StudyConfig(("spiral",), ("shared", "thesis"), 2, 2, pareto=False,
                            discretisation=False)
     plan = core.plan_study(cfg)
-    own = {c: dict(scenario.load("spiral", [f'controller="{c}"']).gains["backstepping"])
-           for c in core.CONTROLLERS}
-    assert own["bsmc"] != own["bfsmc"]  # the tuned files differ: the point of the protocol
+    shared_outer = table("spiral_outer.toml", "backstepping")
+    first = {c: table(f"own_outer/spiral_{c}.toml", "backstepping") for c in core.CONTROLLERS}
+    assert first["bsmc"] != first["bfsmc"] != shared_outer  # the comparison is not vacuous
     for c in core.CONTROLLERS:
-        sh = _main_tasks(plan, "shared", "spiral", c)[0].scenario["gains"]
-        th = _main_tasks(plan, "thesis", "spiral", c)[0].scenario["gains"]
-        assert th["backstepping"] == own[c]
-        assert sh["backstepping"] == own["bsmc"]  # no spiral_outer.toml: BSMC's file
-        assert sh[c] == th[c]  # the inner gains are each controller's own
-    swapped = core.plan_study(core.StudyConfig(("spiral",), ("shared",), 2, 2, pareto=False,
-                                               discretisation=False, outer_from="bfsmc"))
-    assert _main_tasks(swapped, "shared", "spiral", "bsmc")[0].scenario["gains"][
-        "backstepping"] == own["bfsmc"]
-    assert "bsmc" in plan.outer_sources["shared"]["spiral"].lower()
+        for t in _main_tasks(plan, "shared", "spiral", c):
+            assert t.scenario["gains"]["backstepping"] == shared_outer
+            assert t.scenario["gains"][c] == table(f"spiral_{c}.toml", c)
+        for t in _main_tasks(plan, "thesis", "spiral", c):
+            assert t.scenario["gains"]["backstepping"] == first[c]
+            assert t.scenario["gains"][c] == table(f"own_outer/spiral_{c}.toml", c)
+    assert "spiral_outer.toml" in plan.outer_sources["shared"]["spiral"]
+    assert "own_outer" in plan.outer_sources["thesis"]["spiral"]
+    for who in core.CONTROLLERS:
+        swapped = core.plan_study(core.StudyConfig(("spiral",), ("shared",), 2, 2, pareto=False,
+                                                   discretisation=False, outer_from=who))
+        for c in core.CONTROLLERS:
+            assert {str(t.scenario["gains"]["backstepping"]) for t in
+                    _main_tasks(swapped, "shared", "spiral", c)} == {str(first[who])}
+        assert who.upper() in swapped.outer_sources["shared"]["spiral"]
 
 
 def test_seed_moves_every_draw_of_the_tasks() -> None:

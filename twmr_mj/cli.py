@@ -713,9 +713,10 @@ def _add_batch_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="local worker processes (default: all CPUs)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run on this Dask scheduler instead of a local process pool")
-    p.add_argument("--engine", choices=("batch", "pool"), default="batch",
-                   help="batch (default): each worker steps a chunk of runs in lockstep on "
-                        "mujoco.batch; pool: one run per worker task (same numbers)")
+    p.add_argument("--engine", choices=("auto", "batch", "pool"), default="auto",
+                   help="batch: each worker steps a chunk of runs in lockstep on mujoco.batch; "
+                        "pool: one run per worker task; auto (default): batch from 64 runs "
+                        "per worker on (same numbers either way)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -784,7 +785,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
         if out.exists() and not args.force:
             raise UsageError(f"--out {args.out}: the study folder exists; use --force to "
                              "write into it")
-        engine = args.engine or "batch"
+        engine = args.engine or "auto"
         pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine)
     except (study.StudyError, BatchError, ValueError) as exc:
         if isinstance(exc, ScenarioError):
@@ -879,9 +880,10 @@ def _add_study_command(sub: Any) -> None:
                     help="first redo the tuning (shared outer loop, inner loops behind it, 3 "
                          "PSO seeds; twmr_mj.tuning.protocol) into OUT/tuned/, then evaluate "
                          "with those gains (about an hour on 2 cores; --quick: a minute)")
-    st.add_argument("--engine", choices=("batch", "pool"), default="batch",
-                    help="batch (default): chunks of alike runs stepped in lockstep on "
-                         "mujoco.batch; pool: one run per worker task (same outcomes)")
+    st.add_argument("--engine", choices=("auto", "batch", "pool"), default="auto",
+                    help="batch: chunks of alike runs stepped in lockstep on mujoco.batch; "
+                         "pool: one run per worker task; auto (default): batch from 64 runs "
+                         "per worker on (same outcomes)")
     st.add_argument("--quick", action="store_true",
                     help="smoke test: 4 s runs, 2 offsets x 2 seeds, small Pareto and "
                          "discretisation sets")
@@ -955,9 +957,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--seed", type=int, default=0, help="seed of the study's draws (default 0)")
     rep.add_argument("--offsets", type=int, help="initial offsets besides zero (default 16)")
     rep.add_argument("--seeds", type=int, help="noise seeds per offset (default 5)")
-    rep.add_argument("--engine", choices=("batch", "pool"), default="batch",
-                     help="batch (default): lockstep chunks on mujoco.batch; pool: one run per "
-                          "task (same numbers)")
+    rep.add_argument("--engine", choices=("auto", "batch", "pool"), default="auto",
+                     help="batch: lockstep chunks on mujoco.batch; pool: one run per task; auto "
+                          "(default): batch from 64 runs per worker on (same numbers)")
     rep.add_argument("--quick", action="store_true",
                      help="smoke test: 4 s runs, 2 offsets x 2 seeds")
     rep.set_defaults(func=_cmd_reproduce)

@@ -208,9 +208,13 @@ def _cell(study: Any, protocol: str, experiment: str, metric: str) -> str:
     if r is None:
         return ""
     s = r.stats
-    if not math.isfinite(s.mean_diff):
-        return s.verdict
-    return f"{s.verdict} ({100 * s.rel_diff:+.0f} %)"
+    if _failed(s.verdict) or not math.isfinite(s.mean_diff):
+        return s.verdict  # a failure is not a rank: no numbers beside it
+    return f"{s.verdict} ({100 * s.rel_diff:+.1f} %)"
+
+
+def _failed(verdict: str) -> bool:
+    return verdict == "both fail" or "fails" in verdict or verdict == "too few pairs"
 
 
 def headline_table(study: Any, protocol: str = "shared") -> str:
@@ -220,7 +224,7 @@ def headline_table(study: Any, protocol: str = "shared") -> str:
 
     d = study.plan.design
     lines = [f"Shared outer loop; {len(d.draws())} draws per experiment (zero offset + "
-             f"{d.n_offsets} offsets, x {d.n_seeds} noise seeds), the same for both; verdicts "
+             f"{d.n_offsets - 1} offsets, x {d.n_seeds} noise seeds), the same for both; verdicts "
              "from the 95 % interval of the paired difference BFSMC - BSMC (in brackets: its "
              "mean relative to BSMC).", "",
              "| experiment | BSMC IAE | BFSMC IAE | BFSMC - BSMC [95 % CI] | "
@@ -233,12 +237,14 @@ def headline_table(study: Any, protocol: str = "shared") -> str:
         if r is None:
             continue
         s = r.stats
+        failed = _failed(s.verdict)
         ci = (f"{s.mean_diff:+.3g} [{s.ci[0]:+.3g}, {s.ci[1]:+.3g}]"
-              if math.isfinite(s.mean_diff) else "-")
+              if math.isfinite(s.mean_diff) and not failed else "-")
         th = THESIS.get(e.thesis or "")
         imp = f"{improvement(th['bsmc'][1], th['bfsmc'][1]):.1f}" if th else ""
         cells = [_cell(study, protocol, name, m) for m, _ in VERDICT_METRICS]
-        lines.append(f"| {e.title} | {_fmt(s.mean_bsmc)} | {_fmt(s.mean_bfsmc)} | {ci} | "
+        means = ("-", "-") if failed else (_fmt(s.mean_bsmc), _fmt(s.mean_bfsmc))
+        lines.append(f"| {e.title} | {means[0]} | {means[1]} | {ci} | "
                      + " | ".join(cells) + f" | {imp} | {_short_holds(study, protocol, name)} |")
     return "\n".join(lines)
 
@@ -295,7 +301,8 @@ def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[
         if all(a.values()):
             ia = improvement(a["bsmc"]["metrics"]["iae"], a["bfsmc"]["metrics"]["iae"])  # type: ignore[index]
             md += ["", f"On the thesis-style plant (one run from the scenario's start): "
-                   f"BFSMC's IAE is {ia:+.1f} % below BSMC's (eq 5.3; one run, no interval)."]
+                   f"BFSMC's IAE improvement over BSMC (eq 5.3) is {ia:+.1f} % (one run, no "
+                   "interval; positive: BFSMC lower)."]
         md += [""] + [f"![{name}]({f})" for f in figs.get(name, [])] + [""]
     if "chattering" in figs:
         md += ["## Chattering (figure 5.38)", "",
@@ -334,7 +341,7 @@ def update_readme(readme: Path, table: str) -> None:
 
 def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
               names: Sequence[str] | None = None, n_offsets: int = 16, n_seeds: int = 5,
-              seed: int = 0, overrides: Sequence[str] = (), engine: str = "batch",
+              seed: int = 0, overrides: Sequence[str] = (), engine: str = "auto",
               scheduler: str | None = None, quiet: bool = False) -> tuple[Path, str]:
     """Run the study on the chapter-5 experiments and the example runs; write the figures,
     ``report.md`` and ``study/``; returns (path of report.md, headline table)."""

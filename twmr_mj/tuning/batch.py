@@ -56,10 +56,17 @@ __all__ = [
     "run_task",
 ]
 
-ENGINES = ("batch", "pool")
-"""How a batch of runs is computed: ``batch`` (default): chunks of runs stepped in lockstep on
+ENGINES = ("auto", "batch", "pool")
+"""How a batch of runs is computed: ``batch``: chunks of runs stepped in lockstep on
 ``mujoco.batch`` (``twmr_mj.lockstep``), one chunk per worker task; ``pool``: one run per worker
-task on the scalar loop (``loop.run``). Both give the same outcomes (tests/test_lockstep_*)."""
+task on the scalar loop (``loop.run``); ``auto`` (default): whichever is faster for the batch's
+size (:data:`AUTO_MIN_PER_WORKER`). All give the same outcomes (tests/test_lockstep_*)."""
+AUTO_MIN_PER_WORKER = 64
+"""``engine="auto"`` takes the batch engine when every worker gets at least this many runs, else
+the pool. Measured (tools/bench_batch.py --end-to-end, 2 workers): a 30-particle PSO iteration
+(15 runs per worker) took 2.8x the physics floor on the batch engine, where a chunk's setup and
+the Python step shared by few robots dominate; the study's 2,040 runs (255 per chunk) ran at
+about 1.3x bare mj_step per robot-step."""
 MAX_CHUNK = 256
 """Runs per chunk on the batch engine at most (the engine's cost per robot-step is flat from
 about 128 simulations on, tools/bench_batch.py; smaller chunks keep every worker busy and a
@@ -248,24 +255,43 @@ def _steps(task: RunTask) -> float:
     return float(sc.get("duration", 1.0)) / float(sc.get("timing", {}).get("control_dt", 1.0))
 
 
+def auto_engine(tasks: Sequence[RunTask], workers: int) -> str:
+    """The faster engine for these tasks (measured, :data:`AUTO_MIN_PER_WORKER`): ``batch`` when
+    every worker gets at least AUTO_MIN_PER_WORKER runs and the runs share their plants (a
+    distinct plant costs the batch engine a model compile and per-simulation fields: the
+    1,000-draw sweep, a plant per run, ran at 2.75x its physics floor on it), else ``pool``."""
+    import json
+
+    n = len(tasks)
+    if n < AUTO_MIN_PER_WORKER * workers:
+        return "pool"
+    plants = {json.dumps([t.scenario.get("plant_change", {}), repr(t.plant_params)],
+                         sort_keys=True) for t in tasks}
+    return "batch" if len(plants) * AUTO_MIN_PER_WORKER <= n else "pool"
+
+
 def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask], *,
-                 engine: str = "batch",
+                 engine: str = "auto",
                  on_result: Callable[[int, RunOutcome], None] | None = None,
                  max_chunk: int = MAX_CHUNK) -> list[RunOutcome]:
     """``[run_task(t) for t in tasks]`` on the executor with the chosen engine, in task order.
 
-    With ``engine="batch"`` the tasks go out in contiguous chunks (:func:`chunks`), each run in
-    lockstep by one worker (on Dask each chunk is one task); ``on_result`` is still called once
-    per run, as its chunk finishes. The lockstep engine knows only the built-in controllers:
-    tasks whose controller is a plug-in (``twmr_mj.plugins``) run one by one on ``run_task``.
+    ``engine="auto"`` (default) is the batch engine for large batches and the pool for small
+    ones (:data:`AUTO_MIN_PER_WORKER`). With ``engine="batch"`` the tasks go out in contiguous
+    chunks (:func:`weighted_chunks`), each run in lockstep by one worker (on Dask each chunk is
+    one task); ``on_result`` is still called once per run, as its chunk finishes. The lockstep
+    engine knows only the built-in controllers: tasks whose controller is a plug-in
+    (``twmr_mj.plugins``) run one by one on ``run_task``.
     """
     check_engine(engine)
+    workers = handle.workers if isinstance(handle, ExecutorHandle) else default_workers()
+    if engine == "auto":
+        engine = auto_engine(tasks, workers)
     if engine == "pool":
         return map_runs(handle, run_task, tasks, on_result=on_result)
     scalar = [i for i, t in enumerate(tasks) if not _builtin_controller(t)]
     if scalar:
         return _split_map(handle, tasks, scalar, on_result, max_chunk)
-    workers = handle.workers if isinstance(handle, ExecutorHandle) else default_workers()
     # Chunks of alike runs: the engine steps each (controller, reference) group of a chunk as
     # one slice, so its Python cost per step grows with the number of groups in a chunk.
     order = sorted(range(len(tasks)), key=lambda i: _group_key(tasks[i]))

@@ -171,7 +171,7 @@ def retune(names: Sequence[str], handle: batch.ExecutorHandle | Any, *,
            evals_per_dim: int = EVALS_PER_DIM,
            inner_seeds: Sequence[int] = INNER_PSO_SEEDS,
            outer_seeds: Sequence[int] = OUTER_PSO_SEEDS,
-           engine: str = "batch", workdir: Path | None = None,
+           engine: str = "auto", workdir: Path | None = None,
            log: Progress | None = None, overrides: Sequence[str] = ()
            ) -> dict[str, ProtocolResult]:
     """Run the protocol (module docstring) for the nominal scenarios ``names``.
@@ -346,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--evals-per-dim", type=int, default=EVALS_PER_DIM)
-    ap.add_argument("--engine", choices=batch.ENGINES, default="batch")
+    ap.add_argument("--engine", choices=batch.ENGINES, default="auto")
     args = ap.parse_args(argv)
     command = "python -m twmr_mj.tuning.protocol " + " ".join(sys.argv[1:])
 

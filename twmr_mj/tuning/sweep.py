@@ -219,7 +219,7 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
               handle: batch.ExecutorHandle | Any, *,
               on_result: Callable[[int, batch.RunOutcome], None] | None = None,
               tasks: Sequence[batch.RunTask] | None = None,
-              engine: str = "batch") -> SweepResult:
+              engine: str = "auto") -> SweepResult:
     """Run the sweep.
 
     Args:

@@ -283,7 +283,7 @@ def _write_json_atomic(path: Path, doc: Any) -> None:
 
 def tune(config: TuneConfig, handle: batch.ExecutorHandle | Any, *,
          checkpoint: Path | None = None, resume: bool = False,
-         progress: Progress | None = None, engine: str = "batch") -> TuneResult:
+         progress: Progress | None = None, engine: str = "auto") -> TuneResult:
     """Run the PSO (module docstring).
 
     Args:
@@ -386,7 +386,7 @@ class _Tuner:
 
 def tune_many(configs: Sequence[TuneConfig], handle: batch.ExecutorHandle | Any, *,
               checkpoints: Sequence[Path | None] | None = None, resume: bool = False,
-              progress: Progress | None = None, engine: str = "batch",
+              progress: Progress | None = None, engine: str = "auto",
               _strict_resume: bool = False) -> list[TuneResult]:
     """Several independent PSOs stepped together: each round asks every unfinished swarm for
     its next iteration and runs all their runs in one batch (so the batch engine gets large
