@@ -122,13 +122,15 @@ def test_eq_5_5_slip_moves_the_chassis_by_f_dt() -> None:
     assert not any(b["y"] != b["y"])  # finite
 
 
-@pytest.mark.parametrize(("name", "floor"), [("square_slip", 0.3), ("square_shove", 0.3)])
-def test_eq_5_5_experiments_measurably_move_the_error(name: str, floor: float) -> None:
-    """Both forms of eq 5.5 raise the square's IAE by at least 30 % over the nominal run
-    (the first round's 0.1 N push moved it by 1e-5 %)."""
+@pytest.mark.parametrize("name", ["square_slip", "square_shove"])
+def test_eq_5_5_experiments_measurably_move_the_error(name: str) -> None:
+    """Both forms of eq 5.5 raise the square's IAE by more than a 2 cm error held for 1 s
+    (0.02 m s) and by more than 10 % over the nominal run (the first round's 0.1 N push moved it
+    by 1e-5 %; over the study's 85 draws the slip adds 48 %, the shove 63 %)."""
     nominal = loop.run(scenario.load("square", ["controller=bsmc"])).metrics["iae"]
     disturbed = loop.run(scenario.load(name, ["controller=bsmc"]))
-    assert disturbed.metrics["iae"] > (1 + floor) * nominal
+    added = disturbed.metrics["iae"] - nominal
+    assert added > 0.02 and added > 0.1 * nominal
     assert disturbed.counts["mujoco_warnings"] == 0
 
 

@@ -121,8 +121,16 @@ READY_TIMEOUT = 120.0
 """Seconds to wait for a child's readiness line (imports on a cold, busy machine)."""
 
 
+def _default_sigint() -> None:
+    """In the child before exec: Ctrl-C as a terminal gives it. A shell that starts a job in
+    the background without job control (``cmd &`` in a script, nohup) leaves SIGINT ignored,
+    the child inherits that, and Python then installs no KeyboardInterrupt handler at all."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(code: str, *args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-c", code, *args], preexec_fn=_default_sigint,
+                            stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 

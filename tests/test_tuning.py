@@ -395,8 +395,12 @@ def test_ctrl_c_stops_a_tune_cleanly_and_resume_finishes_it(tmp_path: Path) -> N
     argv = [sys.executable, "-m", "twmr_mj.cli", "tune", "circle", "--controller", "bfsmc",
             "--duration", "0.5", "--particles", "4", "--iterations", "40", "--workers", "2",
             "--out", str(out)]
+    def default_sigint() -> None:  # a background shell job would leave SIGINT ignored
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     proc = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=default_sigint)
     ck = tmp_path / "s_bfsmc.checkpoint.json"
     deadline = time.monotonic() + 60
     while not ck.exists() and time.monotonic() < deadline:
