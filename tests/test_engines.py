@@ -193,6 +193,11 @@ def test_retune_writes_files_a_scenario_can_use(tmp_path: Path) -> None:
         assert gf.controller == c and gf.tuning["kept_pso_seed"] in (0, 1)
         assert gf.tuning["mean_itae"] == min(x.best_cost for x in r.inner[c]) / 4
         assert set(gf.gains[c]) == {k.split(".")[1] for k in protocol.protocol_vector(c).keys}
+    shared = r.outer_best.gains["backstepping"]
+    for c in ("bsmc", "bfsmc"):  # the inner tunes ran behind the shared outer loop
+        for x in r.inner[c]:
+            assert all(sc["gains"]["backstepping"] == shared for sc in x.config.scenarios)
+        assert r.gains(c) == {"backstepping": shared, c: r.inner_best(c).gains[c]}
     best = r.inner_best("bfsmc")
     assert all(best.best_cost <= x.best_cost for x in r.inner["bfsmc"])
     assert math.isfinite(r.outer_best.best_cost)

@@ -823,6 +823,7 @@ def _retune_for_study(config: Any, pool: Any, out: Path, engine: str) -> Any:
     import dataclasses
 
     from twmr_mj.study import experiments as exps
+    from twmr_mj.study.core import QUICK_DURATION
     from twmr_mj.tuning import protocol
 
     names = sorted({scenario_mod.load(exps.get(n).scenario).trajectory
@@ -830,7 +831,7 @@ def _retune_for_study(config: Any, pool: Any, out: Path, engine: str) -> Any:
     tuned = out / "tuned"
     print(f"retune: {', '.join(names)} (checkpoints in {tuned / 'work'}; a stopped retune "
           "continues from them)", file=sys.stderr)
-    overrides = [f"duration={_study_quick_duration()}"] if config.quick else []
+    overrides = [f"duration={QUICK_DURATION}"] if config.quick else []
     results = protocol.retune(names, pool.handle, engine=engine, workdir=tuned / "work",
                               log=lambda text: print(f"retune: {text}", file=sys.stderr),
                               overrides=[*overrides, *config.overrides],
@@ -838,19 +839,11 @@ def _retune_for_study(config: Any, pool: Any, out: Path, engine: str) -> Any:
     override: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
     for name, r in results.items():
         protocol.write_protocol_files(r, tuned, "twmr-mj " + " ".join(sys.argv[1:]))
-        shared = r.outer_best.gains["backstepping"]
-        override[name] = {c: {"backstepping": dict(shared), c: r.inner_best(c).gains[c]}
-                          for c in r.inner}
+        override[name] = {c: r.gains(c) for c in r.inner}
     print(f"retune: wrote {tuned}/*.toml in {max(r.elapsed for r in results.values()):.0f} s; "
           "the evaluation uses them (copy them to scenarios/tuned/ to make them the default)",
           file=sys.stderr)
     return dataclasses.replace(config, gains_override=override)
-
-
-def _study_quick_duration() -> float:
-    from twmr_mj.study.core import QUICK_DURATION
-
-    return QUICK_DURATION
 
 
 def _add_study_command(sub: Any) -> None:

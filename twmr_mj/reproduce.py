@@ -214,7 +214,10 @@ def _cell(study: Any, protocol: str, experiment: str, metric: str) -> str:
 
 
 def _failed(verdict: str) -> bool:
-    return verdict == "both fail" or "fails" in verdict or verdict == "too few pairs"
+    """A verdict that is not a ranking (a failure or too few pairs): not better, not equal."""
+    from twmr_mj.study.stats import BETTER, NO_DIFFERENCE
+
+    return verdict not in (*BETTER.values(), NO_DIFFERENCE)
 
 
 def headline_table(study: Any, protocol: str = "shared") -> str:

@@ -93,8 +93,7 @@ class PoolRunner:
 
         def progress(n: int) -> None:
             done[0] += n
-            dt = time.perf_counter() - t0
-            rate = done[0] / dt if dt > 0 else 0.0
+            rate = bar.rate(done[0])
             eta = (total - done[0]) / rate if rate > 0 else float("nan")
             note = f"{rate:.1f} runs/s, {eta:.0f} s left"
             bar.update(done[0], f"{eta:.0f} s left")  # the bar adds the runs/s itself

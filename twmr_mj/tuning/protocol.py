@@ -162,6 +162,12 @@ class ProtocolResult:
     def inner_best(self, controller: str) -> TuneResult:
         return min(self.inner[controller], key=lambda r: r.best_cost)
 
+    def gains(self, controller: str) -> dict[str, dict[str, float]]:
+        """The gains a controller runs with: the shared backstepping table and its best inner
+        tune's table (what ``TRAJECTORY_CONTROLLER.toml`` holds)."""
+        return {"backstepping": dict(self.outer_best.gains["backstepping"]),
+                controller: dict(self.inner_best(controller).gains[controller])}
+
 
 Progress = Callable[[str], None]
 
@@ -317,7 +323,7 @@ def write_protocol_files(result: ProtocolResult, out_dir: Path, command: str = "
           "the four tuning draws (twmr_mj.tuning.protocol)."])
     for c, results in result.inner.items():
         best = result.inner_best(c)
-        emit(f"{name}_{c}", {"backstepping": dict(shared), c: best.gains[c]}, best, results, c,
+        emit(f"{name}_{c}", result.gains(c), best, results, c,
              [f"Gains for {c} on {name} under the shared-outer-loop protocol: the",
               f"backstepping table is {name}_outer.toml's; PSO over {c}'s own gains only,",
               f"{len(results)} PSO seeds, the best kept (twmr_mj.tuning.protocol).",
