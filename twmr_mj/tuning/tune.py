@@ -537,8 +537,11 @@ def convergence_plot(result: TuneResult, path: Path) -> Path:
     ax.semilogy(it[ok], mean[ok], "C1.-", lw=0.8, alpha=0.7, label="swarm mean")
     if math.isfinite(result.default_cost):
         ax.axhline(result.default_cost, color="k", ls="--", lw=1, label="starting gains")
-    ax.set(xlabel="iteration (swarm evaluation)", ylabel=f"cost ({c.cost.label})",
-           title=f"PSO {c.controller} on {', '.join(c.names)}: {c.particles} particles")
+    # the protocol's draws are named "scenario/controller#i": name each scenario once
+    names = list(dict.fromkeys(n.split("/")[0].split("#")[0] for n in c.names))
+    runs = f", {len(c.names)} runs summed" if len(c.names) > len(names) else ""
+    ax.set(xlabel="iteration (swarm evaluation)", ylabel=f"cost ({c.cost.label}{runs})",
+           title=f"PSO {c.controller} on {', '.join(names)}: {c.particles} particles")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
