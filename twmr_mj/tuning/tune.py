@@ -452,9 +452,9 @@ def tune_many(configs: Sequence[TuneConfig], handle: batch.ExecutorHandle | Any,
 def source_hash() -> str:
     """A short hash of the simulation's source and the robot model, recorded in a gains file:
     tuned costs are only reproducible with the same code. Covers ``twmr_mj/**/*.py`` except
-    what cannot change a run's numbers (the command line, plots, reports, recorders, and this
-    tuning package), and ``models/**/*.xml`` (the folder ``twmr_mj.paths`` finds, named
-    ``models/`` in the hash, so an editable and a wheel install hash alike)."""
+    what cannot change a run's numbers (the command line, plots, reports, recorders, the study
+    package and this tuning package), and ``models/**/*.xml`` (the folder ``twmr_mj.paths``
+    finds, named ``models/`` in the hash, so an editable and a wheel install hash alike)."""
     import hashlib
 
     from twmr_mj import paths
@@ -463,7 +463,7 @@ def source_hash() -> str:
     skip = {"cli.py", "plots.py", "reproduce.py", "validation.py"}
     h = hashlib.sha256()
     files = [(f.relative_to(root.parent).as_posix(), f) for f in sorted(root.rglob("*.py"))
-             if f.name not in skip and f.parent.name not in ("tuning", "recorders")]
+             if f.name not in skip and f.parent.name not in ("tuning", "recorders", "study")]
     models = paths.models_dir()
     files += [("models/" + f.relative_to(models).as_posix(), f)
               for f in sorted(models.rglob("*.xml"))]
