@@ -29,6 +29,7 @@ transcendentals numpy computes differently from ``math`` (atan2, tanh, hypot) go
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -89,33 +90,37 @@ class BatchRunResult:
 
 
 # ---- model per simulation ------------------------------------------------------------------
-_DIFF_CACHE: dict[tuple[RobotParams, RobotParams], list[str]] = {}
+_FIELDS_CACHE_SIZE = 64
 
 
-def _model_diff(base: RobotParams, other: RobotParams) -> list[str]:
-    """The model fields in which ``other``'s compiled model differs from ``base``'s.
+@functools.lru_cache(maxsize=_FIELDS_CACHE_SIZE)
+def _model_fields(base: RobotParams, other: RobotParams) -> tuple[tuple[str, np.ndarray], ...]:
+    """The model fields in which ``other``'s compiled model differs from ``base``'s, with
+    ``other``'s values (read-only copies): one compile of ``other`` per pair, a bounded cache
+    (a sweep draws a new plant per run; its controllers share it, one after the other).
 
     Raises BatchInputError if one of them cannot be given per-simulation values."""
-    key = (base, other)
-    if key not in _DIFF_CACHE:
-        m0, m1 = build_model(base), build_model(other)
-        out = []
-        for name in dir(m0):
-            a = getattr(m0, name, None)
-            if name.startswith("_") or not isinstance(a, np.ndarray):
-                continue
-            b = getattr(m1, name)
-            if a.shape != b.shape or not np.array_equal(a, b, equal_nan=True):
-                if name not in MODEL_FIELDS or a.shape != b.shape:
-                    raise BatchInputError(f"plant parameters {other} change model field "
-                                          f"{name!r}, which mujoco.batch cannot expand")
-                out.append(name)
-        for name in ("timestep", "gravity", "integrator"):
-            if not np.array_equal(np.asarray(getattr(m0.opt, name)),
-                                  np.asarray(getattr(m1.opt, name))):
-                raise BatchInputError(f"plant parameters {other} change opt.{name}")
-        _DIFF_CACHE[key] = out
-    return _DIFF_CACHE[key]
+    if other == base:
+        return ()
+    m0, m1 = build_model(base), build_model(other)
+    out = []
+    for name in dir(m0):
+        a = getattr(m0, name, None)
+        if name.startswith("_") or not isinstance(a, np.ndarray):
+            continue
+        b = getattr(m1, name)
+        if a.shape != b.shape or not np.array_equal(a, b, equal_nan=True):
+            if name not in MODEL_FIELDS or a.shape != b.shape:
+                raise BatchInputError(f"plant parameters {other} change model field "
+                                      f"{name!r}, which mujoco.batch cannot expand")
+            value = np.array(b)
+            value.flags.writeable = False
+            out.append((name, value))
+    for name in ("timestep", "gravity", "integrator"):
+        if not np.array_equal(np.asarray(getattr(m0.opt, name)),
+                              np.asarray(getattr(m1.opt, name))):
+            raise BatchInputError(f"plant parameters {other} change opt.{name}")
+    return tuple(out)
 
 
 # ---- public API ----------------------------------------------------------------------------
@@ -157,7 +162,7 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
         groups.setdefault((sc.physics_dt, sc.n_substeps), []).append(i)
     for idx in groups.values():  # fail before anything runs
         for i in idx:
-            _model_diff(pps[idx[0]], pps[i])
+            _model_fields(pps[idx[0]], pps[i])
     results: list[BatchRunResult | None] = [None] * len(scs)
     for idx in groups.values():
         # contiguous slices per controller and reference inside a chunk
@@ -237,11 +242,12 @@ class _Chunk:
                                   for s in ("right", "left"))
         self.chassis = m.body("chassis").id
         b = self.b = Batch(model, n, nthread, persistent=True)
-        for name in sorted({f for p in pps for f in _model_diff(base, p)}):
+        per_sim = [dict(_model_fields(base, p)) for p in pps]
+        for name in sorted({f for fields in per_sim for f in fields}):
             arr = b.expand(name)
-            for i, p in enumerate(pps):
-                if p != base:
-                    arr[i] = getattr(build_model(p), name)
+            for i, fields in enumerate(per_sim):
+                if name in fields:
+                    arr[i] = fields[name]
         fl = b.expand("dof_frictionloss")
         for i, sc in enumerate(scs):
             fl[i, self.dof_r], fl[i, self.dof_l] = sc.friction
