@@ -22,7 +22,8 @@ from twmr_mj import paths
 
 ROOT = Path(__file__).resolve().parents[1]
 # What the wheel must carry from each top-level folder (pyproject's package-data globs).
-SHIPPED_SUFFIXES = {"models": {".xml", ".md"}, "scenarios": {".toml", ".md", ".json"}}
+SHIPPED_SUFFIXES = {"models": {".xml", ".md", ".toml"},
+                    "scenarios": {".toml", ".md", ".json"}}
 CLEAN_ENV = {k: v for k, v in os.environ.items()
              if k not in (*paths.ENV_VARS.values(), "PYTHONPATH")}
 

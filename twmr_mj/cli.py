@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.params import ParameterError, RobotParams
+from twmr_mj.robot import RobotFileError
 from twmr_mj.scenario import Scenario, ScenarioError
 
 if TYPE_CHECKING:
@@ -44,8 +45,9 @@ def _writable_dir(path: str, flag: str = "--plot") -> Path:
     return p
 
 
-def _params_from_sets(sets: Sequence[str]) -> RobotParams:
-    """RobotParams with ``name=value`` overrides from ``--param``."""
+def _params_from_sets(sets: Sequence[str], base: RobotParams | None = None) -> RobotParams:
+    """RobotParams (``base``, default the thesis's) with ``name=value`` overrides from
+    ``--param``."""
     known = RobotParams.__dataclass_fields__
     changes: dict[str, float] = {}
     for item in sets:
@@ -59,15 +61,20 @@ def _params_from_sets(sets: Sequence[str]) -> RobotParams:
             changes[name] = float(value)
         except ValueError:
             raise UsageError(f"--param {name}={value}: expected a number") from None
-    return RobotParams(**changes)  # type: ignore[arg-type]
+    return (base or RobotParams()).with_(**changes)
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from twmr_mj import robot as robot_mod
     from twmr_mj import validation
 
-    params = _params_from_sets(args.param)
+    robot = robot_mod.load_robot(args.robot) if args.robot else None
+    params = _params_from_sets(args.param, robot.params if robot else None)
     plot_dir = _writable_dir(args.plot) if args.plot else None
-    report = validation.run_suite(params, model=args.model, seed=args.seed)
+    if robot is not None and not args.json:
+        print(f"robot {robot.name} ({robot.source})")
+    report = validation.run_suite(params, model=args.model, seed=args.seed,
+                                  timestep=robot.physics_dt if robot else None)
     if args.json:
         print(_dumps(report.as_dict()))
     else:
@@ -105,10 +112,28 @@ class _Progress:
 def _load_scenario(args: argparse.Namespace, controller: str | None = None) -> Scenario:
     overrides = list(args.set)
     for flag, key in ((args.controller if controller is None else controller, "controller"),
-                      (args.duration, "duration"), (args.seed, "seed")):
+                      (args.duration, "duration"), (args.seed, "seed"),
+                      (args.robot, "robot")):
         if flag is not None:
             overrides.append(f"{key}={json.dumps(flag)}")
-    return scenario_mod.load(args.scenario, overrides)
+    if args.robot is not None:  # its own error line before the scenario's
+        from twmr_mj import robot as robot_mod
+
+        try:
+            robot_mod.load_robot(args.robot)
+        except RobotFileError as exc:
+            raise UsageError(f"--robot {args.robot}: {exc}") from None
+    return scenario_mod.load(args.scenario, overrides, search=args.scenario_dirs)
+
+
+def _add_search_option(p: argparse.ArgumentParser) -> None:
+    """``--scenarios DIR``, repeatable: a user's folders of scenario files, searched in order
+    before the shipped ones. Repeated rather than os.pathsep-joined: one folder per flag needs
+    no splitting rule (':' is legal in POSIX names, and is the drive separator on Windows),
+    completes in the shell, and reads like --set and --gains."""
+    p.add_argument("--scenarios", dest="scenario_dirs", action="append", default=[],
+                   metavar="DIR", help="a folder of your own scenario files, searched before "
+                                       "the shipped ones (repeatable: searched in order)")
 
 
 def _run_one(sc: Scenario, want_trace: bool,
@@ -127,8 +152,9 @@ def _format_metrics(result: RunResult) -> str:
     m = result.metrics
     c = result.counts
     sc = result.scenario
+    robot = "" if sc.robot is None else f", robot {sc.robot_name} ({sc.robot.source})"
     lines = [f"scenario {sc.name} ({sc.source}): {sc.controller} + {sc.estimator}, "
-             f"{sc.plant} plant, {sc.duration:g} s, seed {sc.seed}"]
+             f"{sc.plant} plant, {sc.duration:g} s, seed {sc.seed}{robot}"]
     names = (("itae", "ITAE [m s^2]"), ("iae", "IAE [m s]"), ("ise", "ISE [m^2 s]"),
              ("mse", "MSE [m^2]"), ("heading_iae", "heading IAE [rad s]"),
              ("max_error", "max error [m]"), ("effort", "effort int tau^2 [N^2 m^2 s]"),
@@ -293,6 +319,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
+    if args.robots:
+        from twmr_mj import robot as robot_mod
+
+        for name in robot_mod.list_robots():
+            r = robot_mod.load_robot(name)
+            print(f"{name:<24} {r.params.m:>7.4g} kg  R {r.params.R:<6g} m  "
+                  f"track {2 * r.params.L:<6g} m  {r.description}")
+        return 0
     if args.controllers:
         from twmr_mj import plugins
 
@@ -301,10 +335,32 @@ def _cmd_list(args: argparse.Namespace) -> int:
             where = f"plug-in {installed[name]}" if name in installed else "built-in"
             print(f"{name:<24} {where}")
         return 0
-    for name in scenario_mod.list_scenarios():
-        sc = scenario_mod.load(name)
-        print(f"{name:<24} {sc.trajectory:<10} {sc.duration:>6g} s  {sc.description}")
-    return 0
+    if not args.scenario_dirs:
+        for name in scenario_mod.list_scenarios():
+            sc = scenario_mod.load(name)
+            print(f"{name:<24} {sc.trajectory:<10} {sc.duration:>6g} s  {sc.description}")
+        return 0
+    # with --scenarios: each folder in lookup order; a name found earlier shadows later ones,
+    # and a file that does not load is listed with its error (exit 2 at the end)
+    seen: dict[str, Path] = {}
+    failed = 0
+    for folder, files in scenario_mod.scenario_files(args.scenario_dirs):
+        print(f"# {folder}" + ("" if folder != scenario_mod.SCENARIO_DIR else " (shipped)"))
+        for f in files:
+            if f.stem in seen:
+                print(f"{f.stem:<24} (shadowed by {seen[f.stem]})")
+                continue
+            seen[f.stem] = f
+            try:
+                sc = scenario_mod.load(str(f))
+            except ScenarioError as exc:
+                failed += 1
+                print(f"{f.stem:<24} (does not load: {exc})")
+                continue
+            robot = "" if sc.robot is None else f"  [robot {sc.robot_name}]"
+            print(f"{f.stem:<24} {sc.trajectory:<10} {sc.duration:>6g} s  "
+                  f"{sc.description}{robot}")
+    return 2 if failed else 0
 
 
 def _add_run_options(p: argparse.ArgumentParser, with_controller: bool = True) -> None:
@@ -317,6 +373,10 @@ def _add_run_options(p: argparse.ArgumentParser, with_controller: bool = True) -
     p.add_argument("--seed", type=int, help="seed of every random draw")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set gains.bsmc.k_v=3")
+    p.add_argument("--robot", metavar="FILE",
+                   help="run on this robot: a robot file (.toml, twmr_mj.robot) or a shipped "
+                        "one's name (twmr-mj list --robots); same as --set robot=FILE")
+    _add_search_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -556,7 +616,18 @@ def _batch_scenario(name: str, args: argparse.Namespace, controller: str) -> dic
     overrides = [*args.set, f"controller={json.dumps(controller)}"]
     if args.duration is not None:
         overrides.append(f"duration={json.dumps(args.duration)}")
-    return scenario_mod.load(name, overrides).as_dict()
+    return scenario_mod.load(name, overrides, search=args.scenario_dirs).as_dict()
+
+
+def _engine_for(bases: Sequence[dict[str, Any]], engine: str) -> str:
+    """The lockstep batch engine runs the thesis's robot only (its controllers' nominal model
+    is ``RobotParams()``): scenarios on a robot file go to the pool."""
+    if not any("robot" in b for b in bases):
+        return engine
+    if engine == "batch":
+        raise UsageError("--engine batch: the batch engine runs the thesis's robot only; "
+                         "a scenario with a robot file runs on --engine pool (or auto)")
+    return "pool"
 
 
 def _open_batch_executor(args: argparse.Namespace) -> Any:
@@ -589,7 +660,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 def _tune(args: argparse.Namespace) -> int:
     from twmr_mj.tuning import batch, gains, tune
 
-    controller = args.controller or scenario_mod.load(args.scenarios[0], args.set).controller
+    controller = args.controller or scenario_mod.load(args.scenarios[0], args.set,
+                                                      search=args.scenario_dirs).controller
     vec = gains.gain_vector(controller)
     vec = vec.with_bounds(
         gains.parse_vector(args.lb, "lb") if args.lb else None,
@@ -629,7 +701,8 @@ def _tune(args: argparse.Namespace) -> int:
 
         try:
             result = tune.tune(config, handle, checkpoint=paths["checkpoint"],
-                               resume=args.resume, progress=progress, engine=args.engine)
+                               resume=args.resume, progress=progress,
+                               engine=_engine_for(bases, args.engine))
         except KeyboardInterrupt:
             bar.close()
             print(f"twmr-mj: tune stopped; continue with --resume (checkpoint "
@@ -693,7 +766,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
         try:
             result = sweep.run_sweep(bases, args.draws, args.seed, handle, on_result=on_result,
-                                     tasks=tasks, engine=args.engine)
+                                     tasks=tasks,
+                                     engine=_engine_for(list(bases.values()), args.engine))
         finally:
             bar.close()
     if args.json:
@@ -718,6 +792,7 @@ def _add_batch_options(p: argparse.ArgumentParser) -> None:
                         "pool: one run per worker task; auto (default): batch from 64 runs "
                         "per worker on (same numbers either way)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_search_option(p)
 
 
 def _add_batch_commands(sub: Any) -> None:
@@ -914,6 +989,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--seed", type=int, default=0, help="seed of the random voltage program")
     val.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="override a robot parameter, e.g. --param m=15")
+    val.add_argument("--robot", metavar="FILE",
+                     help="check this robot: a robot file (.toml, twmr_mj.robot) or a shipped "
+                          "one's name (default: the thesis's); --param changes it further")
     val.set_defaults(func=_cmd_validate)
 
     run = sub.add_parser("scenario", help="run one scenario and print its metrics")
@@ -938,6 +1016,9 @@ def build_parser() -> argparse.ArgumentParser:
     lst.add_argument("--controllers", action="store_true",
                      help="list the controllers instead (entry-point group "
                           "twmr_mj.controllers)")
+    lst.add_argument("--robots", action="store_true",
+                     help="list the shipped robot files instead (models/*.toml)")
+    _add_search_option(lst)
     lst.set_defaults(func=_cmd_list)
 
     rep = sub.add_parser("reproduce", help="run every chapter-5 experiment, write a report")
@@ -966,7 +1047,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         code: int = args.func(args)
-    except (UsageError, ParameterError, ScenarioError) as exc:
+    except (UsageError, ParameterError, ScenarioError, RobotFileError) as exc:
         print(f"twmr-mj: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -279,7 +279,7 @@ def build(sc: Scenario, *, trace_every: float | None = None,
           plant_params: RobotParams | None = None, recorders: Sequence[Recorder] = (),
           physics: str = "mujoco") -> Pipeline:
     """Wire one run (the arguments are ``run``'s); the plant is reset to the start pose."""
-    nominal = RobotParams()
+    nominal = sc.nominal_params()  # RobotParams() unless the scenario names a robot file
     plant = _make_plant(sc, plant_params or sc.plant_params(), physics)
     ref = sc.make_reference()
     x0r, y0r, th0r = ref.initial_pose()
@@ -574,7 +574,8 @@ def run(sc: Scenario, *, trace_every: float | None = None,
         trace_every: keep a time series sample every this many seconds (None: no trace).
         progress: called with the fraction done, about 100 times per run.
         plant_params: the MuJoCo plant's parameters (default: the nominal ones; the controllers
-            always keep the nominal ``RobotParams()``).
+            always keep the nominal ``sc.nominal_params()``: the scenario's robot, by default
+            the thesis's ``RobotParams()``).
         recorders: sinks that get a frame at their own rate (see ``Recorder``).
         physics: ``"mujoco"`` (default) or ``"analytic"``: the thesis-style analytic plant
             (``twmr_mj.analytic_plant``, simplified model eq 3.35-3.38, RK4), for comparison.

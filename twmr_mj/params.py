@@ -37,7 +37,8 @@ class RobotParams:
     Attributes:
         m: total mass, wheels and caster included [kg] (Table 3.1: 10).
         I: total yaw moment of inertia about the vertical axis through the CoM [kg m^2] (5).
-        d: CoM distance ahead of the wheel axle [m] (Table 3.1 'A': 0.05).
+        d: CoM distance ahead of the wheel axle [m] (Table 3.1 'A': 0.05); on the caster's
+            side of the axle, between it and the caster (negative with a rear caster).
         R: driven-wheel radius [m] (0.075).
         L: half track, wheel to axis of symmetry [m] (0.20).
         Ra: armature resistance [ohm] (8).
@@ -50,7 +51,7 @@ class RobotParams:
         supply_voltage: armature voltage limit |V| <= supply_voltage [V].
         wheel_mass: mass of one driven wheel [kg] (a solid disc).
         wheel_width: width of a driven wheel [m] (enters its vertical-axis inertia).
-        caster_x: distance of the caster contact ahead of the axle [m].
+        caster_x: distance of the caster contact ahead of the axle [m] (negative: behind).
         caster_radius: radius of the frictionless ball caster [m].
         chassis_com_z: chassis CoM height above the axle [m] (tipping only).
         chassis_tilt_inertia_ratio: chassis Ixx = Iyy = ratio * Izz (>= 0.5 for a real body).
@@ -96,7 +97,13 @@ class RobotParams:
         if self.La != 0:
             raise ParameterError(
                 f"RobotParams.La = {self.La}: expected 0 (the motor model is static, eq 3.45)")
-        if not 0 < self.d < self.caster_x:
+        if self.caster_x < 0:  # a rear caster (TurtleBot3): the CoM must be behind the axle
+            if not self.caster_x < self.d < 0:
+                raise ParameterError(
+                    f"RobotParams.d = {self.d}: expected caster_x = {self.caster_x} < d < 0 m "
+                    "with the caster behind the axle (CoM on or ahead of the axle tips the "
+                    "robot onto its nose; beyond the caster, onto its tail)")
+        elif not 0 < self.d < self.caster_x:
             raise ParameterError(
                 f"RobotParams.d = {self.d}: expected 0 < d < caster_x = {self.caster_x} m "
                 "(CoM on or behind the axle tips the robot onto its tail; beyond the caster, "

@@ -15,6 +15,11 @@ Keys (units in brackets; defaults in ``DEFAULTS``)::
     estimator                               ekf | measurement | truth (pose the controller uses)
     plant                                   voltage (DC motors, supply limit) | torque (ideal)
     seed                                    int >= 0, seeds every random draw of the run
+    robot                                   the robot: a robot file (twmr_mj.robot), by the
+                                            name of a shipped one (models/NAME.toml) or a path
+                                            relative to the scenario file, or an inline table
+                                            of its keys; default the thesis's robot. Its
+                                            [simulation] physics_dt is the default timestep
     [trajectory_params]                     passed to the reference (see twmr_mj.references)
     [initial_offset] x, y [m], theta [rad]  robot start pose minus the reference's start pose
     [timing] physics_dt, control_dt [s]     control_dt an integer multiple of physics_dt
@@ -75,6 +80,7 @@ from types import MappingProxyType
 from typing import Any
 
 from twmr_mj import paths, plugins, references
+from twmr_mj import robot as robot_mod
 from twmr_mj.params import ParameterError, RobotParams
 
 SCENARIO_DIR = paths.scenarios_dir()
@@ -158,6 +164,8 @@ SCHEMA: dict[str, Any] = {
     "estimator": _one_of(ESTIMATORS),
     "plant": _one_of(PLANT_MODES),
     "seed": (int, _nonneg, "an integer >= 0"),
+    "robot": ((str, dict), None, "a robot file's name or path, or a table of its keys "
+              "(twmr_mj.robot)"),
     "trajectory_params": "free",  # checked by the reference's own constructor
     "initial_offset": {"x": _ANY_NUMBER, "y": _ANY_NUMBER, "theta": _ANY_NUMBER},
     "timing": {"physics_dt": _POSITIVE, "control_dt": _POSITIVE},
@@ -226,10 +234,22 @@ class Scenario:
     friction: tuple[float, float] = (0.0, 0.0)
     faults: Mapping[str, float] = field(default_factory=lambda: MappingProxyType(
         dict(DEFAULTS["faults"])))
+    robot: robot_mod.Robot | None = None  # None: the thesis's robot, RobotParams()
+
+    def nominal_params(self) -> RobotParams:
+        """The robot's parameters: the controllers' model (``plant_change`` not applied)."""
+        return RobotParams() if self.robot is None else self.robot.params
 
     def plant_params(self) -> RobotParams:
         """The MuJoCo plant's parameters: nominal with ``plant_change`` applied."""
-        return RobotParams(**dict(self.plant_change))
+        if self.robot is None:
+            return RobotParams(**dict(self.plant_change))
+        return self.robot.params.with_(**dict(self.plant_change))
+
+    @property
+    def robot_name(self) -> str:
+        """The robot's name (``twmr`` for the thesis's)."""
+        return "twmr" if self.robot is None else self.robot.name
 
     def make_reference(self) -> references.Reference:
         """The scenario's reference trajectory."""
@@ -260,6 +280,9 @@ class Scenario:
             "plant_change": dict(self.plant_change),
             "friction": {"right": self.friction[0], "left": self.friction[1]},
             "faults": dict(self.faults),
+            # the thesis's robot is the default and left out (the dict is as before); another
+            # goes inline, so that a worker without the file system rebuilds it
+            **({} if self.robot is None else {"robot": robot_mod.robot_to_dict(self.robot)}),
         }
 
 
@@ -368,28 +391,67 @@ def _apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str
     return out
 
 
-def resolve_path(name_or_path: str) -> Path:
-    """A scenario name from ``scenarios/`` or a path to any scenario file."""
+def search_path(extra: Sequence[str | Path] = ()) -> list[Path]:
+    """The folders a scenario name is looked up in, first match wins: ``extra`` (a user's
+    folders, ``--scenarios DIR``) in their order, then the shipped ``scenarios/``.
+
+    Raises:
+        ScenarioError: a folder of ``extra`` does not exist or is not a folder.
+    """
+    out = []
+    for folder in extra:
+        f = Path(folder)
+        if not f.is_dir():
+            raise ScenarioError(f"--scenarios {folder}: "
+                                f"{'not a folder' if f.exists() else 'no such folder'}")
+        out.append(f)
+    return [*out, SCENARIO_DIR]
+
+
+def resolve_path(name_or_path: str, search: Sequence[str | Path] = ()) -> Path:
+    """A scenario name from the search path (``search``, then ``scenarios/``) or a path to any
+    scenario file."""
+    folders = search_path(search)
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or "/" in name_or_path:
         if not p.is_file():
             raise ScenarioError(f"{name_or_path}: no such scenario file")
         return p
-    candidate = SCENARIO_DIR / f"{name_or_path}.toml"
-    if not candidate.is_file():
-        raise ScenarioError(f"{name_or_path}: no scenario of that name; expected one of "
-                            f"{', '.join(list_scenarios())} or a path to a .toml file")
-    return candidate
+    for folder in folders:
+        candidate = folder / f"{name_or_path}.toml"
+        if candidate.is_file():
+            return candidate
+    raise ScenarioError(f"{name_or_path}: no scenario of that name; expected one of "
+                        f"{', '.join(list_scenarios(search))} or a path to a .toml file")
 
 
-def list_scenarios() -> list[str]:
-    """Names of the scenarios in ``scenarios/``."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+def list_scenarios(search: Sequence[str | Path] = ()) -> list[str]:
+    """Names of the scenarios on the search path (``search``, then ``scenarios/``)."""
+    return sorted({p.stem for folder in search_path(search) for p in folder.glob("*.toml")})
 
 
-def load(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
-    """Load, override (``--set``) and validate a scenario."""
-    path = resolve_path(name_or_path)
+def scenario_files(search: Sequence[str | Path] = ()) -> list[tuple[Path, list[Path]]]:
+    """Each search-path folder with its scenario files, in lookup order (a name in an earlier
+    folder shadows the same name later)."""
+    return [(folder, sorted(folder.glob("*.toml"))) for folder in search_path(search)]
+
+
+def _robot_value(value: Any, base: Path | None) -> Any:
+    """A scenario's ``robot`` string made absolute (a path relative to ``base``; a shipped
+    robot's name stays a name) so that it loads the same from anywhere."""
+    if not isinstance(value, str):
+        return value
+    try:
+        return str(robot_mod.resolve_robot(value, base).resolve())
+    except robot_mod.RobotFileError as exc:
+        raise ScenarioError(f"key 'robot': {exc}") from None
+
+
+def load(name_or_path: str, overrides: Sequence[str] = (),
+         search: Sequence[str | Path] = ()) -> Scenario:
+    """Load, override (``--set``) and validate a scenario; a name is looked up in ``search``
+    (a user's folders) before the shipped ``scenarios/``."""
+    path = resolve_path(name_or_path, search)
     where = str(path)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -398,14 +460,21 @@ def load(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{where}: cannot read: {exc}") from None
     _validate_scenario(raw, where)
+    if "robot" in raw:  # relative to the scenario file
+        raw["robot"] = _with_where(where, _robot_value, raw["robot"], path.parent)
     if overrides:
         raw = _apply_overrides(raw, overrides)
         _validate_scenario(raw, f"{where} (with --set)")
+        if "robot" in raw:  # a --set robot=FILE: relative to the working folder
+            raw["robot"] = _with_where(where, _robot_value, raw["robot"], None)
     base = DEFAULTS
+    robot = _robot_of(raw.get("robot"), where)
+    if robot is not None and robot.physics_dt is not None:  # the scenario's own timing wins
+        base = _merge(base, {"timing": {"physics_dt": robot.physics_dt}})
     controller = raw.get("controller", DEFAULTS["controller"])
     gains_file = raw.get("gains_file", {}).get(controller)
     if gains_file is not None:
-        base = _merge(DEFAULTS, {"gains": _load_gains_file(path.parent / gains_file, controller,
+        base = _merge(base, {"gains": _load_gains_file(path.parent / gains_file, controller,
                                                            where)})
     data = _merge(base, {k: v for k, v in raw.items() if k != "gains_file"})
     return from_dict(data, where)
@@ -429,9 +498,34 @@ def _load_gains_file(path: Path, controller: str, where: str) -> dict[str, Any]:
     return picked
 
 
+def _with_where(where: str, fn: Callable[..., Any], *args: Any) -> Any:
+    try:
+        return fn(*args)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+def _robot_of(value: Any, where: str) -> robot_mod.Robot | None:
+    """The robot a scenario's ``robot`` value names: a file (name or path) or an inline table;
+    None for no value (the thesis's robot)."""
+    if value is None:
+        return None
+    try:
+        if isinstance(value, str):
+            return robot_mod.load_robot(value)
+        return robot_mod.robot_from_dict(value, f"{where}: key 'robot'")
+    except robot_mod.RobotFileError as exc:
+        message = str(exc)
+        if isinstance(value, str):  # the robot file's own line, said to be the scenario's key
+            message = f"{where}: key 'robot': {message}"
+        raise ScenarioError(message) from None
+
+
 def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
     """Validate a complete nested dict (defaults already merged) into a Scenario."""
     _validate_scenario(data, where)
+    robot = _robot_of(data.get("robot"), where)
+    nominal = RobotParams() if robot is None else robot.params
     if not plugins.is_builtin(data["controller"]):
         try:
             plugins.check_gains(data["controller"],
@@ -469,7 +563,7 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
     if sensors["noise_power"] > 0:
         noise_std = [math.sqrt(sensors["noise_power"] / sensors["noise_sample_time"])] * 3
     try:
-        RobotParams(**dict(data["plant_change"]))
+        nominal.with_(**dict(data["plant_change"]))
     except ParameterError as exc:
         raise ScenarioError(f"{where}: key 'plant_change': {exc}") from None
     torque = data["disturbances"]["torque"]
@@ -499,6 +593,7 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         plant_change=MappingProxyType({k: float(v) for k, v in data["plant_change"].items()}),
         friction=(float(data["friction"]["right"]), float(data["friction"]["left"])),
         faults=MappingProxyType({k: float(v) for k, v in data["faults"].items()}),
+        robot=robot,
     )
     try:
         scenario.make_reference()

@@ -8,6 +8,13 @@ velocity of the axle midpoint (the nonholonomic constraint, eq 3.5 at A). It als
 reduced mass matrix M_hat = S^T M S built from MuJoCo's ``mj_fullM`` with the analytic one, and
 the steady wheel speed under a constant voltage with the motor model's closed form.
 
+The analytic model assumes rolling without slip. A robot whose motors can accelerate it faster
+than the floor's friction allows (a TurtleBot3's servos: 80 m/s^2 against 9 m/s^2 from a voltage
+step) would spin its wheels on a step, and MuJoCo would rightly differ; for such a robot the
+programs start (and the step program steps) along a smooth ramp of ``traction_ramp(params)``
+seconds, so the no-slip acceleration stays within half the traction limit. The thesis's robot
+needs none (0 s): its programs are the plain ones.
+
 MuJoCo holds ``data.ctrl`` constant over each 1 ms step; the analytic plant is integrated
 with ``solve_ivp`` (DOP853, rtol 1e-10) on the program delayed by half a step (the mean delay
 of the hold), split at the step program's switching time.
@@ -73,9 +80,18 @@ def band_limited_random(seed: int, amplitude: float = 12.0, f_max: float = 1.0,
     return program
 
 
-def standard_programs(seed: int = 0) -> list[Program]:
-    """The six programs: section 3.2.5's four, a step, a band-limited random one."""
-    return [
+def standard_programs(seed: int = 0, ramp: float = 0.0,
+                      supply: float = math.inf) -> list[Program]:
+    """The six programs: section 3.2.5's four, a step, a band-limited random one.
+
+    Args:
+        seed: seed of the random program.
+        ramp: > 0: every program starts along a linear ramp of this many seconds, and the step
+            program ramps from its step time (``traction_ramp``); 0: the plain programs.
+        supply: with a ramp, the voltages are clipped to +/- supply before it is applied (so
+            that the clip does not put a kink into the ramp).
+    """
+    plain = [
         Program("equal", lambda t: (6.0, 6.0)),
         Program("right<left", lambda t: (4.0, 6.0)),
         Program("right>left", lambda t: (6.0, 4.0)),
@@ -83,6 +99,45 @@ def standard_programs(seed: int = 0) -> list[Program]:
         Program("step", lambda t: (0.0, 0.0) if t < 1.0 else (12.0, 9.0), breaks=(1.0,)),
         Program("random", band_limited_random(seed)),
     ]
+    if ramp <= 0:
+        return plain
+    return [_ramped(p, ramp, supply) for p in plain]
+
+
+def _ramped(program: Program, ramp: float, supply: float) -> Program:
+    """``program`` scaled by a smoothstep from 0 to 1 over ``ramp`` seconds after its start t0
+    (0, or the step time): 3 u^2 - 2 u^3 with u = (t - t0) / ramp, so that neither the
+    voltage nor its rate jumps (a kink excites the chassis's pitch on its contacts)."""
+    start = program.breaks[0] if program.name == "step" else 0.0
+    inner = program.voltages
+
+    def voltages(t: float) -> tuple[float, float]:
+        u = min(1.0, max(0.0, (t - start) / ramp))
+        k = u * u * (3.0 - 2.0 * u)  # smoothstep: no jump in the acceleration either
+        vr, vl = inner(t)
+        return (k * min(max(vr, -supply), supply), k * min(max(vl, -supply), supply))
+
+    return Program(program.name, voltages, (*program.breaks, start + ramp))
+
+
+def traction_ramp(p: RobotParams, mu: float = 1.0, g: float = 9.81,
+                  largest_step: float = 12.0) -> float:
+    """Ramp time [s] that keeps the standard programs within half the wheels' traction.
+
+    A voltage step dV from rest asks for a0 = 2 N kt dV / (Ra R M) of acceleration at once (M =
+    m + 2 I_w / R^2, the no-slip mass); the wheels carry m g (1 - d / caster_x) and hold mu times
+    that. If a0 is within half of it, no ramp (0). Else a smoothstep of T = 3 v / a_allow, with v
+    the steady speed change of the step, peaks at 1.5 v / T = a_allow / 2: a quarter of the
+    traction limit.
+    """
+    dv = min(largest_step, p.supply_voltage)
+    mass = p.m + 2 * p.wheel_inertia_effective / p.R**2
+    a0 = 2 * p.gear_ratio * p.kt * dv / (p.Ra * p.R * mass)
+    a_allow = 0.5 * mu * g * (1.0 - p.d / p.caster_x)
+    if a0 <= a_allow:
+        return 0.0
+    speed = p.R * analytic.steady_state_wheel_speed(dv, p)
+    return 3.0 * speed / a_allow
 
 
 @dataclass
@@ -227,6 +282,8 @@ class Report:
     model: str
     checks: list[Check]
     programs: list[ProgramResult]
+    ramp: float = 0.0
+    timestep: float = 0.001
 
     @property
     def passed(self) -> bool:
@@ -236,11 +293,16 @@ class Report:
         return {
             "model": self.model,
             "passed": self.passed,
+            "ramp_s": self.ramp,
+            "timestep_s": self.timestep,
             "checks": [c.as_dict() for c in self.checks],
         }
 
     def table(self) -> str:
-        lines = [f"MuJoCo vs analytic ({self.model} model), 10 s open-loop voltage programs",
+        lines = [f"MuJoCo vs analytic ({self.model} model), 10 s open-loop voltage programs"
+                 + (f" (ramped in over {self.ramp:.3g} s to keep traction)" if self.ramp else "")
+                 + (f", MuJoCo step {1000 * self.timestep:g} ms" if self.timestep != 0.001
+                    else ""),
                  "",
                  f"{'program':<12} {'pos [cm]':>9} {'head [deg]':>11} {'wheel [%]':>10} "
                  f"{'slip RMS [mm/s]':>16}"]
@@ -257,10 +319,15 @@ class Report:
 
 
 def run_suite(params: RobotParams | None = None, model: Model = "precise",
-              seed: int = 0, duration: float = 10.0) -> Report:
-    """Run every program and check; ``model`` selects the analytic model compared against."""
+              seed: int = 0, duration: float = 10.0, timestep: float | None = None) -> Report:
+    """Run every program and check; ``model`` selects the analytic model compared against,
+    ``timestep`` the MuJoCo physics step [s] (default: the model's, 1 ms)."""
     plant = Plant(params or RobotParams())
-    results = [compare_program(plant, prog, duration, model) for prog in standard_programs(seed)]
+    if timestep is not None:
+        plant.model.opt.timestep = timestep
+    ramp = traction_ramp(plant.params)
+    results = [compare_program(plant, prog, duration, model)
+               for prog in standard_programs(seed, ramp, plant.params.supply_voltage)]
     checks: list[Check] = []
     for r in results:
         checks += [
@@ -277,7 +344,7 @@ def run_suite(params: RobotParams | None = None, model: Model = "precise",
                         mass_matrix_error(plant, model), BOUND_MASS_MATRIX_REL, "1"))
     checks.append(Check("steady wheel speed vs closed form (6 V)", steady_speed_error(plant),
                         BOUND_STEADY_SPEED_REL, "1"))
-    return Report(model, checks, results)
+    return Report(model, checks, results, ramp, float(plant.model.opt.timestep))
 
 
 def write_plots(report: Report, out_dir: Path) -> list[Path]:
