@@ -41,6 +41,7 @@ from mujoco.batch import MODEL_FIELDS, Batch, SimulationError
 
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.controllers.sliding import NominalModel
+from twmr_mj.lockstep import kernels
 from twmr_mj.lockstep.controllers import (
     BatchedBackstepping,
     BatchedBFSMC,
@@ -364,8 +365,6 @@ class _Chunk:
         qpos, qvel = b.bind("qpos"), b.bind("qvel")
         ctrl, qfrc, xfrc = b.bind("ctrl"), b.bind("qfrc_applied"), b.bind("xfrc_applied")
         X, Y = qpos[:, a], qpos[:, a + 1]
-        QW, QX, QY, QZ = (qpos[:, a + i] for i in range(3, 7))
-        PHR, PHL = qvel[:, dof_r], qvel[:, dof_l]
         q_good = qpos.copy()
         ref_buf = np.zeros((7, BLOCK, n))
         ref_groups = _contiguous([_ref_key(sc) for sc in scs])
@@ -381,13 +380,14 @@ class _Chunk:
         zx, zy, zth = (_col([p[j] for p in self.pose0]) for j in range(3))
         xh, yh, thh = np.empty(n), np.empty(n), np.empty(n)
         tau_r, tau_l = np.empty(n), np.empty(n)
-        vr, vl = np.empty(n), np.empty(n)
         sat_r, sat_l, sat = (np.empty(n, dtype=bool) for _ in range(3))
         tau_d = np.zeros(n)
         m1 = np.empty(n, dtype=bool)
         mul, add, sub = np.multiply, np.add, np.subtract
-        atan2, hypot = math.atan2, math.hypot
+        hypot = math.hypot
         substeps = scs[0].n_substeps
+        has_enc = streams.has_encoder_noise
+        enc_r, enc_l = streams.enc
 
         def stop(i: int, k: int, why: str, rows_in_block: int) -> None:
             nonlocal ids
@@ -443,27 +443,18 @@ class _Chunk:
                     ids = np.flatnonzero(active).astype(np.int32)
                 if ids is not None and ids.size == 0:
                     break
-                # pose from the quaternion (the loop's inline atan2)
-                mul(QW, QZ, out=e1)
-                mul(QX, QY, out=e2)
-                add(e1, e2, out=e1)
-                mul(2.0, e1, out=e1)
-                mul(QY, QY, out=e2)
-                mul(QZ, QZ, out=e3)
-                add(e2, e3, out=e2)
-                mul(2.0, e2, out=e2)
-                sub(1.0, e2, out=e2)
-                math_map(atan2, th, e1, e2)
                 if k in nan_steps:
                     for i in nan_steps[k]:
                         if active[i]:
                             qvel[i, dof_r] = math.nan
-                # non-finite state (NaN and inf propagate through the sum)
-                add(X, Y, out=e1)
-                add(e1, th, out=e1)
-                add(e1, PHR, out=e1)
-                add(e1, PHL, out=e1)
-                if not math.isfinite(float(np.add.reduce(e1))):
+                # heading, finiteness, encoders + odometry (eq 3.9-3.10), pose measurement
+                have = bool(streams.any_arrived[j])
+                nx, ny, nth = streams.noise
+                finite = kernels.sense(qpos, qvel, a, dof_r, dof_l, has_enc, enc_r[j],
+                                       enc_l[j], half_r, r_over_2l, th, e1, phr_m, phl_m, v, w,
+                                       have, streams.arrived[j], nx[j], ny[j], nth[j], zx, zy,
+                                       zth)
+                if not finite:  # non-finite state (NaN and inf propagate through the sum)
                     for i in np.flatnonzero(~np.isfinite(e1) & active).tolist():
                         g = q_good[i].tolist()
                         x0, y0 = g[a], g[a + 1]
@@ -475,29 +466,10 @@ class _Chunk:
                     if not active.any():
                         break
                 np.copyto(q_good, qpos)
-                # encoders and odometry (eq 3.9-3.10)
-                if streams.has_encoder_noise:
-                    add(PHR, streams.enc[0][j], out=phr_m)
-                    add(PHL, streams.enc[1][j], out=phl_m)
-                else:
-                    phr_m[:] = PHR
-                    phl_m[:] = PHL
-                add(phr_m, phl_m, out=v)
-                mul(half_r, v, out=v)
-                sub(phr_m, phl_m, out=w)
-                mul(r_over_2l, w, out=w)
-                # pose measurement
-                have = streams.any_arrived[j]
-                arrived = streams.arrived[j]
-                if have:
-                    nx, ny, nth = streams.noise
-                    add(X, nx[j], out=zx, where=arrived)
-                    add(Y, ny[j], out=zy, where=arrived)
-                    add(th, nth[j], out=zth, where=arrived)
                 if k:
                     ekf.predict(v, w)
                 if have:
-                    ekf.update(zx, zy, zth, arrived)
+                    ekf.update(zx, zy, zth, streams.arrived[j])
                 if est_all == "ekf":
                     xh, yh, thh = ekf.x, ekf.y, ekf.th
                 elif est_all == "truth":
@@ -520,85 +492,15 @@ class _Chunk:
                     tau_r[lo:hi] = tr
                     tau_l[lo:hi] = tl
                 t = k * dt
-                # disturbances (eq 5.4 on both wheel joints; a force on the chassis)
-                if has_td:
-                    mul(td[3], t, out=e1)
-                    np.sin(e1, out=e1)
-                    mul(td[2], e1, out=tau_d)
-                    np.copyto(tau_d, td[0], where=t < td[1])
-                    if not any_torque:
-                        qfrc[:, dof_r] = tau_d
-                        qfrc[:, dof_l] = tau_d
-                if has_force:
-                    xfrc[:, self.chassis, 0] = np.where((fd[1] <= t) & (t <= fd[2]), fd[0], 0.0)
-                    xfrc[:, self.chassis, 1] = np.where((fd[4] <= t) & (t <= fd[5]), fd[3], 0.0)
-                # actuator
-                if not all_torque:
-                    mul(vpt, tau_r, out=vr)
-                    mul(emf, phr_m, out=e1)
-                    add(vr, e1, out=vr)
-                    mul(vpt, tau_l, out=vl)
-                    mul(emf, phl_m, out=e2)
-                    add(vl, e2, out=vl)
-                    np.abs(vr, out=e3)
-                    np.greater(e3, v_max_r, out=sat_r)
-                    np.abs(vl, out=e3)
-                    np.greater(e3, v_max_l, out=sat_l)
-                    np.logical_or(sat_r, sat_l, out=sat)
-                    if any_torque:
-                        sat_r &= ~torque_mode
-                        sat_l &= ~torque_mode
-                        sat &= ~torque_mode
-                    if sat.any():
-                        np.clip(vr, -v_max_r, v_max_r, out=vr)
-                        np.clip(vl, -v_max_l, v_max_l, out=vl)
-                        # the torque actually delivered (at the measured speed)
-                        sub(vr, e1, out=e3)
-                        np.divide(e3, vpt, out=e3)
-                        np.copyto(tau_r, e3, where=sat)
-                        sub(vl, e2, out=e3)
-                        np.divide(e3, vpt, out=e3)
-                        np.copyto(tau_l, e3, where=sat)
-                    ctrl[:, 0] = vr
-                    ctrl[:, 1] = vl
-                else:
-                    sat[:] = False
-                    sat_r[:] = False
-                    sat_l[:] = False
-                if any_torque:
-                    np.abs(tau_r, out=e3)
-                    np.greater(e3, tau_max, out=m1)
-                    m1 &= torque_mode
-                    sat_r |= m1
-                    np.clip(tau_r, -tau_max, tau_max, out=e3)
-                    np.copyto(tau_r, e3, where=m1)
-                    np.abs(tau_l, out=e3)
-                    np.greater(e3, tau_max, out=m1)
-                    m1 &= torque_mode
-                    sat_l |= m1
-                    np.clip(tau_l, -tau_max, tau_max, out=e3)
-                    np.copyto(tau_l, e3, where=m1)
-                    sat_t = sat_r | sat_l
-                    sat |= sat_t & torque_mode
-                    add(tau_r, tau_d, out=e1)
-                    add(tau_l, tau_d, out=e2)
-                    if not all_torque:
-                        np.copyto(e1, tau_d, where=~torque_mode)
-                        np.copyto(e2, tau_d, where=~torque_mode)
-                    if has_td or any_torque:
-                        qfrc[:, dof_r] = e1
-                        qfrc[:, dof_l] = e2
+                # disturbances, actuator, metric rows
+                kernels.actuate(t, qpos, a, dof_r, dof_l, self.chassis, ctrl, qfrc, xfrc,
+                                has_td, td, has_force, fd, all_torque, any_torque, torque_mode,
+                                vpt, emf, v_max_r, v_max_l, tau_max, phr_m, phl_m, tau_r, tau_l,
+                                tau_d, sat, sat_r, sat_l, th, x_r, y_r, th_r, metrics.tau_r[j],
+                                metrics.tau_l[j], metrics.sat[j], sat_r_buf[j], sat_l_buf[j],
+                                metrics.heading[j], e1, e2)
                 for inner, lo, hi in inners:
                     inner.notify_saturation(sat[lo:hi])
-                # metrics rows
-                metrics.tau_r[j] = tau_r
-                metrics.tau_l[j] = tau_l
-                metrics.sat[j] = sat
-                sat_r_buf[j] = sat_r
-                sat_l_buf[j] = sat_l
-                sub(th_r, th, out=metrics.heading[j])
-                sub(X, x_r, out=e1)
-                sub(Y, y_r, out=e2)
                 ej = metrics.e[j]
                 math_map(hypot, ej, e1, e2)
                 np.greater(ej, thr, out=m1)
