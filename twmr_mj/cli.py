@@ -672,6 +672,7 @@ def _tune(args: argparse.Namespace) -> int:
     config = tune.TuneConfig(bases, vec, cost, args.particles, args.iterations, args.seed,
                              start_from_current=not args.random_start)
     config.validate_tasks()
+    engine = _engine_for(bases, args.engine)
     names = "+".join(config.names)
     out = _writable_file(args.out or f"{names}_{controller}.toml", "--out")
     paths = tune.output_paths(out)
@@ -701,8 +702,7 @@ def _tune(args: argparse.Namespace) -> int:
 
         try:
             result = tune.tune(config, handle, checkpoint=paths["checkpoint"],
-                               resume=args.resume, progress=progress,
-                               engine=_engine_for(bases, args.engine))
+                               resume=args.resume, progress=progress, engine=engine)
         except KeyboardInterrupt:
             bar.close()
             print(f"twmr-mj: tune stopped; continue with --resume (checkpoint "
@@ -751,6 +751,7 @@ def _sweep(args: argparse.Namespace) -> int:
     for c, g in tuned.items():
         if c in bases:
             bases[c] = gains.apply_gains(bases[c], g)
+    engine = _engine_for(list(bases.values()), args.engine)
     draws = sweep.make_draws(args.draws, args.seed)
     tasks = sweep.prepare_tasks(bases, draws)
     plot = _writable_file(args.plot or f"{bases[controllers[0]]['name']}_sweep.png", "--plot")
@@ -766,8 +767,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
         try:
             result = sweep.run_sweep(bases, args.draws, args.seed, handle, on_result=on_result,
-                                     tasks=tasks,
-                                     engine=_engine_for(list(bases.values()), args.engine))
+                                     tasks=tasks, engine=engine)
         finally:
             bar.close()
     if args.json:

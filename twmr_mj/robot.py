@@ -276,7 +276,9 @@ def robot_to_dict(robot: Robot) -> dict[str, Any]:
 
 
 def to_mjcf(robot: Robot) -> str:
-    """The MJCF scene of a robot as XML text (``build_spec`` then ``MjSpec.to_xml``)."""
+    """The MJCF scene of a robot as XML text (``build_spec`` then ``MjSpec.to_xml``), for
+    reading: MuJoCo's writer prints 6 significant digits, so the plants are built from the spec
+    (exact), never from this text."""
     from twmr_mj.plant import build_spec
 
     spec = build_spec(robot.params)
