@@ -343,7 +343,6 @@ class _Chunk:
         # ---- limits and bookkeeping
         max_err = _col([sc.max_error for sc in scs])
         max_err_sq = max_err * max_err
-        thr = max_err * (1.0 - 1e-9)  # fast pre-check on e; the exact test is on dx^2 + dy^2
         nan_steps: dict[int, list[int]] = {}
         for i, sc in enumerate(scs):
             if sc.faults["nan_at"] > 0:
@@ -372,6 +371,7 @@ class _Chunk:
         ref_len = {key: int(n_steps[lo:hi].max()) for key, lo, hi in ref_groups}
         sat_r_buf = np.zeros((BLOCK, n), dtype=bool)
         sat_l_buf = np.zeros((BLOCK, n), dtype=bool)
+        ex_buf, ey_buf = np.zeros((BLOCK, n)), np.zeros((BLOCK, n))  # x - x_r, y - y_r
         # scratch
         e1, e2, e3, e4 = (np.empty(n) for _ in range(4))
         th = np.empty(n)
@@ -382,7 +382,6 @@ class _Chunk:
         tau_r, tau_l = np.empty(n), np.empty(n)
         sat_r, sat_l, sat = (np.empty(n, dtype=bool) for _ in range(3))
         tau_d = np.zeros(n)
-        m1 = np.empty(n, dtype=bool)
         mul, add, sub = np.multiply, np.add, np.subtract
         hypot = math.hypot
         substeps = scs[0].n_substeps
@@ -396,7 +395,6 @@ class _Chunk:
             t_stop[i] = k * dt
             steps_done[i] = k + 1
             valid[i] = rows_in_block
-            thr[i] = math.inf
             snapshot(i)
             ids = np.flatnonzero(active).astype(np.int32)
 
@@ -407,6 +405,9 @@ class _Chunk:
                        "ekf_reacquired": int(ekf.n_reacquired[i])}
 
         def finish_block(k0: int, rows: int) -> None:
+            # the position error of the block's rows (math.hypot, as the scalar loop)
+            math_map(hypot, metrics.e[:rows].reshape(-1), ex_buf[:rows].reshape(-1),
+                     ey_buf[:rows].reshape(-1))
             metrics.flush(k0, rows, valid)
             mask = np.arange(rows)[:, None] < np.minimum(valid, rows)[None, :]
             cnt["meas"] += (streams.scheduled[:rows] & mask).sum(axis=0)
@@ -438,7 +439,6 @@ class _Chunk:
                     for i in np.flatnonzero(active & (n_steps == k)).tolist():
                         active[i] = False
                         valid[i] = j
-                        thr[i] = math.inf
                         snapshot(i)
                     ids = np.flatnonzero(active).astype(np.int32)
                 if ids is not None and ids.size == 0:
@@ -483,7 +483,7 @@ class _Chunk:
                         np.copyto(dst, zz, where=use_meas)
                         np.copyto(dst, ee, where=use_ekf)
                 # reference and controllers
-                x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot = (ref_buf[c, j] for c in range(7))
+                x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot = ref_buf[:, j]
                 v_c, w_c, v_c_dot, w_c_dot, _, _, _ = outer.command(
                     x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot, xh, yh, thh, v, w)
                 for inner, lo, hi in inners:
@@ -493,18 +493,16 @@ class _Chunk:
                     tau_l[lo:hi] = tl
                 t = k * dt
                 # disturbances, actuator, metric rows
-                kernels.actuate(t, qpos, a, dof_r, dof_l, self.chassis, ctrl, qfrc, xfrc,
-                                has_td, td, has_force, fd, all_torque, any_torque, torque_mode,
-                                vpt, emf, v_max_r, v_max_l, tau_max, phr_m, phl_m, tau_r, tau_l,
-                                tau_d, sat, sat_r, sat_l, th, x_r, y_r, th_r, metrics.tau_r[j],
-                                metrics.tau_l[j], metrics.sat[j], sat_r_buf[j], sat_l_buf[j],
-                                metrics.heading[j], e1, e2)
+                over = kernels.actuate(
+                    t, qpos, a, dof_r, dof_l, self.chassis, ctrl, qfrc, xfrc, has_td, td,
+                    has_force, fd, all_torque, any_torque, torque_mode, vpt, emf, v_max_r,
+                    v_max_l, tau_max, phr_m, phl_m, tau_r, tau_l, tau_d, sat, sat_r, sat_l, th,
+                    x_r, y_r, th_r, metrics.tau_r[j], metrics.tau_l[j], metrics.sat[j],
+                    sat_r_buf[j], sat_l_buf[j], metrics.heading[j], ex_buf[j], ey_buf[j],
+                    active, max_err_sq)
                 for inner, lo, hi in inners:
                     inner.notify_saturation(sat[lo:hi])
-                ej = metrics.e[j]
-                math_map(hypot, ej, e1, e2)
-                np.greater(ej, thr, out=m1)
-                if m1.any():  # exact test, (x_r - x)^2 + (y_r - y)^2 > max_error^2
+                if over:  # exact test, (x_r - x)^2 + (y_r - y)^2 > max_error^2
                     sub(x_r, X, out=e1)
                     sub(y_r, Y, out=e2)
                     mul(e1, e1, out=e3)

@@ -396,10 +396,15 @@ def sense(qpos, qvel, a, dof_r, dof_l, has_enc, enc_r, enc_l, half_r, r_over_2l,
 def actuate(t, qpos, a, dof_r, dof_l, chassis, ctrl, qfrc, xfrc, has_td, td, has_force, fd,
             all_torque, any_torque, torque_mode, vpt, emf, v_max_r, v_max_l, tau_max,
             phr_m, phl_m, tau_r, tau_l, tau_d, sat, sat_r, sat_l, th, x_r, y_r, th_r,
-            row_tau_r, row_tau_l, row_sat, row_sat_r, row_sat_l, row_heading, ex, ey):  # type: ignore[no-untyped-def]
+            row_tau_r, row_tau_l, row_sat, row_sat_r, row_sat_l, row_heading, ex, ey, active,
+            max_err_sq):  # type: ignore[no-untyped-def]
     """Disturbances (eq 5.4 torque on both wheel joints, a force on the chassis), the actuator
     (the voltage of eq 3.46 inverted and clipped to the supply, or the ideal torque clipped to
-    the traction limit) and this step's metric rows; ``ex``, ``ey`` get x - x_r, y - y_r."""
+    the traction limit) and this step's metric rows; ``ex``, ``ey`` get x - x_r, y - y_r.
+
+    Returns True if an active simulation's (x_r - x)^2 + (y_r - y)^2 passed its
+    ``max_err_sq`` (the tracking-error bound, squared)."""
+    over = False
     for i in range(qpos.shape[0]):
         if has_td:
             td_i = td[2, i] * math.sin(td[3, i] * t)
@@ -458,5 +463,10 @@ def actuate(t, qpos, a, dof_r, dof_l, chassis, ctrl, qfrc, xfrc, has_td, td, has
         row_sat_r[i] = sr
         row_sat_l[i] = sl
         row_heading[i] = th_r[i] - th[i]
-        ex[i] = qpos[i, a] - x_r[i]
-        ey[i] = qpos[i, a + 1] - y_r[i]
+        dx = qpos[i, a] - x_r[i]
+        dy = qpos[i, a + 1] - y_r[i]
+        ex[i] = dx
+        ey[i] = dy
+        if active[i] and dx * dx + dy * dy > max_err_sq[i]:
+            over = True
+    return over
