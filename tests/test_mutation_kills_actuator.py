@@ -1,0 +1,1 @@
+"""Tests written against surviving mutants of actuator (issue 13; tests/README.md)."""
