@@ -98,6 +98,22 @@ def test_a_run_that_stops_mid_batch_stops_alone() -> None:
     assert res[1].t_stop == pytest.approx(0.7)
 
 
+def test_robot_files_share_a_call_and_equal_scalar() -> None:
+    """A robot file's runs (the controllers' model and actuator constants are the robot's, its
+    own physics step) go to a chunk of their own inside the same call; both equal loop.run."""
+    burger = ["robot=\"turtlebot3_burger\"", "duration=1.0", "trajectory_params.radius=0.5",
+              "trajectory_params.speed=0.1"]
+    scs = [scenario.load("circle", [*burger, "controller=bsmc"]),
+           scenario.load("circle", ["duration=1.0", "controller=bsmc"]),
+           scenario.load("circle", [*burger, "controller=pi", "seed=3"]),
+           scenario.load("circle", ["duration=1.0", "controller=bfsmc"])]
+    assert scs[0].nominal_params() != scs[1].nominal_params()
+    res = run_batch(scs)
+    for sc, r in zip(scs, res, strict=True):
+        assert _assert_same(sc, r, _scalar(sc)) == 0.0
+    assert res[0].metrics != res[1].metrics
+
+
 def test_run_tasks_equals_run_task() -> None:
     tasks = [RunTask(scenario.load("circle", ["duration=1.0", f"seed={s}"]).as_dict(),
                      plant_params=RobotParams(m=10.0 + s), tag=s) for s in range(3)]

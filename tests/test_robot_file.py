@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -453,12 +454,21 @@ def test_controllers_get_the_robot_as_their_nominal_model() -> None:
     assert isinstance(p.plant, Plant) and p.plant.params.R == 0.033
 
 
-def test_batch_engine_is_refused_for_robot_scenarios(tmp_path: Path) -> None:
-    code, _, err = _cli(["sweep", "circle", "-n", "2", "--engine", "batch", "--workers", "1",
-                           "--set", 'robot="turtlebot3_burger"',
-                           "--plot", str(tmp_path / "s.png")])
-    assert code == 2 and "batch engine" in err and len(err.strip().splitlines()) == 1, err
-    assert not (tmp_path / "s.png").exists()
+def test_sweep_of_a_robot_file_is_the_same_on_both_engines(tmp_path: Path) -> None:
+    """The batch engine runs a robot file's scenarios with the robot's controllers' model
+    (tests/test_lockstep_engine.py compares it with loop.run); the CLI gives the same JSON."""
+    outs = []
+    for engine in ("batch", "pool"):
+        code, out, err = _cli(["sweep", "circle", "-n", "2", "--engine", engine, "--workers",
+                               "1", "--duration", "0.5", "--set", 'robot="turtlebot3_burger"',
+                               "--set", "trajectory_params.radius=0.5", "--set",
+                               "trajectory_params.speed=0.1", "--json",
+                               "--plot", str(tmp_path / f"{engine}.png")])
+        assert code == 0, err
+        data = json.loads(out)
+        data.pop("elapsed_s")
+        outs.append(data)
+    assert outs[0] == outs[1]
 
 
 def test_cli_validate_and_list_robots() -> None:

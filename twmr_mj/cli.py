@@ -619,17 +619,6 @@ def _batch_scenario(name: str, args: argparse.Namespace, controller: str) -> dic
     return scenario_mod.load(name, overrides, search=args.scenario_dirs).as_dict()
 
 
-def _engine_for(bases: Sequence[dict[str, Any]], engine: str) -> str:
-    """The lockstep batch engine runs the thesis's robot only (its controllers' nominal model
-    is ``RobotParams()``): scenarios on a robot file go to the pool."""
-    if not any("robot" in b for b in bases):
-        return engine
-    if engine == "batch":
-        raise UsageError("--engine batch: the batch engine runs the thesis's robot only; "
-                         "a scenario with a robot file runs on --engine pool (or auto)")
-    return "pool"
-
-
 def _open_batch_executor(args: argparse.Namespace) -> Any:
     from twmr_mj.tuning import batch
 
@@ -672,7 +661,7 @@ def _tune(args: argparse.Namespace) -> int:
     config = tune.TuneConfig(bases, vec, cost, args.particles, args.iterations, args.seed,
                              start_from_current=not args.random_start)
     config.validate_tasks()
-    engine = _engine_for(bases, args.engine)
+    engine = args.engine
     names = "+".join(config.names)
     out = _writable_file(args.out or f"{names}_{controller}.toml", "--out")
     paths = tune.output_paths(out)
@@ -751,7 +740,7 @@ def _sweep(args: argparse.Namespace) -> int:
     for c, g in tuned.items():
         if c in bases:
             bases[c] = gains.apply_gains(bases[c], g)
-    engine = _engine_for(list(bases.values()), args.engine)
+    engine = args.engine
     draws = sweep.make_draws(args.draws, args.seed)
     tasks = sweep.prepare_tasks(bases, draws)
     plot = _writable_file(args.plot or f"{bases[controllers[0]]['name']}_sweep.png", "--plot")

@@ -70,8 +70,7 @@ class BatchedBackstepping:
         """``(v_c, w_c, v_c_dot, w_c_dot, x_e, y_e, theta_e)``, as ``Backstepping.command``."""
         v_c, w_c, v_c_dot, w_c_dot, x_e, y_e, th_e = self._b
         kernels.backstepping_command(self.k1, self.k2, self.k3, x_r, y_r, th_r, v_r, w_r,
-                                     v_r_dot, w_r_dot, x, y, th, v, w, v_c, w_c, v_c_dot,
-                                     w_c_dot, x_e, y_e, th_e)
+                                     v_r_dot, w_r_dot, x, y, th, v, w, self._b)
         return v_c, w_c, v_c_dot, w_c_dot, x_e, y_e, th_e
 
 
@@ -128,13 +127,14 @@ class BatchedBSMC(_BatchedSliding):
             BSMC(*args, dt, model=model, s_dot_tau=s_dot_tau)  # the scalar checks
         super().__init__(beta_v, beta_w, dt, model, s_dot_tau)
         self.k_v, self.k_w, self.alpha = _col(k_v), _col(k_w), _col(alpha)
+        self._prm = (self._st, float(self.dt), float(self._g), float(self._inv_dt),
+                     float(self._c_v), float(self._c_w), self.beta_v, self.beta_w, self.k_v,
+                     self.k_w, self.alpha)
 
     def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
                w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(tau_R, tau_L)`` as ``BSMC.torque`` (u = k tanh(s / alpha))."""
-        kernels.bsmc_torque(self._st, self._has_prev, self.dt, self._g, self._inv_dt,
-                            self._c_v, self._c_w, self.beta_v, self.beta_w, self.k_v,
-                            self.k_w, self.alpha, v_c, w_c, v_c_dot, w_c_dot, v, w)
+        kernels.bsmc_torque(self._has_prev, self._prm, v_c, w_c, v_c_dot, w_c_dot, v, w)
         self._has_prev = True
         return self.tau_r, self.tau_l
 
@@ -176,14 +176,14 @@ class BatchedBFSMC(_BatchedSliding):
         if u1._lookup[1:] != u2._lookup[1:] or not np.array_equal(u1._table, u2._table):
             raise ValueError("BatchedBFSMC: both fuzzy terms need the same surface")
         self._u1, self._u2 = u1, u2
+        self._prm = (self._st, float(self.dt), float(self._g), float(self._inv_dt),
+                     float(self._c_v), float(self._c_w), self.beta_v, self.beta_w,
+                     *u1._lookup, u1._gains, u2._gains)
 
     def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
                w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(tau_R, tau_L)`` as ``BFSMC.torque``."""
-        kernels.bfsmc_torque(self._st, self._has_prev, self.dt, self._g, self._inv_dt,
-                             self._c_v, self._c_w, self.beta_v, self.beta_w,
-                             *self._u1._lookup, self._u1._gains, self._u2._gains,
-                             v_c, w_c, v_c_dot, w_c_dot, v, w)
+        kernels.bfsmc_torque(self._has_prev, self._prm, v_c, w_c, v_c_dot, w_c_dot, v, w)
         self._has_prev = True
         return self.tau_r, self.tau_l
 
@@ -203,10 +203,11 @@ class BatchedPI(_BatchedInner):
         self.kp_v, self.ki_v = _col(kp_v), _col(ki_v)
         self.kp_w, self.ki_w = _col(kp_w), _col(ki_w)
         self._st = (*self._state(), self.tau_r, self.tau_l)
+        self._prm = (self._st, float(self.dt), float(self._c_v), float(self._c_w), self.kp_v,
+                     self.ki_v, self.kp_w, self.ki_w)
 
     def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
                w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(tau_R, tau_L)`` as ``PIVelocity.torque`` (v_c_dot, w_c_dot unused)."""
-        kernels.pi_torque(self._st, self.dt, self._c_v, self._c_w, self.kp_v, self.ki_v,
-                          self.kp_w, self.ki_w, v_c, w_c, v, w)
+        kernels.pi_torque(self._prm, v_c, w_c, v, w)
         return self.tau_r, self.tau_l

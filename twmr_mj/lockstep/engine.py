@@ -16,9 +16,9 @@ wheel friction (``dof_frictionloss``), plant parameters (every model field in wh
 run's compiled model differs from the batch's is expanded and copied, so each simulation runs
 exactly the model the scalar path compiles; ``set_const`` is not called because the copied
 fields already are the compiled constants), torque mode, faults, estimator and pose rate.
-Simulations of one Batch share physics_dt and n_substeps; ``run_batch`` groups the scenarios by
-them and runs the groups one after the other, in chunks of at most ``nsim`` (memory is flat:
-no traces, one chunk's buffers at a time).
+Simulations of one Batch share physics_dt, n_substeps and the robot; ``run_batch`` groups the
+scenarios by them and runs the groups one after the other, in chunks of at most ``nsim``
+(memory is flat: no traces, one chunk's buffers at a time).
 
 Runs that stop (non-finite state, tracking error over ``limits.max_error``, a MuJoCo warning,
 a ``SimulationError``) are dropped from the ``Batch.step`` ids and reported alone; the others
@@ -157,10 +157,11 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
         if len(given) != len(scs):
             raise BatchInputError(f"plant_params: {len(given)} sets for {len(scs)} scenarios")
         pps = [p or sc.plant_params() for p, sc in zip(given, scs, strict=True)]
-    # groups that can share a Batch: same physics timestep and substeps
-    groups: dict[tuple[float, int], list[int]] = {}
+    # groups that can share a Batch: same physics timestep, substeps and robot (the
+    # controllers' nominal model and the actuator constants are per chunk)
+    groups: dict[tuple[float, int, RobotParams], list[int]] = {}
     for i, sc in enumerate(scs):
-        groups.setdefault((sc.physics_dt, sc.n_substeps), []).append(i)
+        groups.setdefault((sc.physics_dt, sc.n_substeps, sc.nominal_params()), []).append(i)
     for idx in groups.values():  # fail before anything runs
         for i in idx:
             _model_fields(pps[idx[0]], pps[i])
@@ -202,6 +203,32 @@ def run_tasks(tasks: Sequence[Any], nthread: int = 1, nsim: int = 512) -> list[A
                        tag=t.tag, wall=wall, worker=os.getpid(), worker_peak_rss_kb=rss,
                        counts=dict(r.counts))
             for t, sc, r in zip(tasks, scs, res, strict=True)]
+
+
+_EST_CODE = {"truth": 0, "measurement": 1, "ekf": 2}
+_INNER_CODE = {BatchedBSMC: 0, BatchedBFSMC: 1, BatchedPI: 2}
+
+
+def _inner_args(inners: list[tuple[Any, int, int]], first: bool) -> tuple[Any, ...]:
+    """``kernels.control_step``'s ``inner``: (has_prev, prm) of the BSMC, BFSMC and PI loops
+    of the chunk, an empty loop of that kind where the chunk has none (the kernel's argument
+    types stay the same)."""
+    by_kind = {type(inner): inner for inner, _, _ in inners}
+    dt = inners[0][0].dt
+    out = []
+    for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI):
+        inner = by_kind.get(kind) or _empty_inner(kind, dt)
+        out.append((not first, inner._prm))
+    return tuple(out)
+
+
+def _empty_inner(kind: type, dt: float) -> Any:
+    if kind is BatchedBSMC:
+        return BatchedBSMC([], [], [], [], [], dt)
+    if kind is BatchedBFSMC:
+        return BatchedBFSMC([], [], BatchedFuzzyTerm([], [], []), BatchedFuzzyTerm([], [], []),
+                            dt)
+    return BatchedPI([], [], [], [], dt)
 
 
 def _ref_key(sc: Scenario) -> tuple[str, tuple[tuple[str, Any], ...]]:
@@ -280,7 +307,7 @@ class _Chunk:
     def run(self) -> list[BatchRunResult]:  # the hot loop, written flat
         scs, n, dt, b, a = self.scs, self.n, self.dt, self.b, self.a
         dof_r, dof_l = self.dof_r, self.dof_l
-        nominal = RobotParams()
+        nominal = scs[0].nominal_params()  # the robot (run_batch groups by it), as loop.build
         model = NominalModel.from_params(nominal)
         # ---- controllers: backstepping over all, an inner loop per controller slice
         gb = [sc.gains["backstepping"] for sc in scs]
@@ -315,9 +342,6 @@ class _Chunk:
                          [sc.ekf["gate"] if sc.ekf["gate"] > 0 else None for sc in scs], dt,
                          [int(sc.ekf.get("reacquire_after", 0)) for sc in scs])
         est = [sc.estimator for sc in scs]
-        est_all = est[0] if all(e == est[0] for e in est) else ""
-        use_ekf = np.array([e == "ekf" for e in est])
-        use_meas = np.array([e == "measurement" for e in est])
         metrics = BatchedMetrics(dt, [sc.duration / 2 for sc in scs], BLOCK)
         meas_every = [max(1, round(1.0 / (sc.pose_rate * dt))) for sc in scs]
         streams = StepStreams(scs, meas_every, BLOCK)
@@ -373,7 +397,7 @@ class _Chunk:
         sat_l_buf = np.zeros((BLOCK, n), dtype=bool)
         ex_buf, ey_buf = np.zeros((BLOCK, n)), np.zeros((BLOCK, n))  # x - x_r, y - y_r
         # scratch
-        e1, e2, e3, e4 = (np.empty(n) for _ in range(4))
+        e1 = np.empty(n)  # the finiteness sum
         th = np.empty(n)
         v, w = np.empty(n), np.empty(n)
         phr_m, phl_m = np.empty(n), np.empty(n)
@@ -382,7 +406,6 @@ class _Chunk:
         tau_r, tau_l = np.empty(n), np.empty(n)
         sat_r, sat_l, sat = (np.empty(n, dtype=bool) for _ in range(3))
         tau_d = np.zeros(n)
-        mul, add, sub = np.multiply, np.add, np.subtract
         hypot = math.hypot
         substeps = scs[0].n_substeps
         has_enc = streams.has_encoder_noise
@@ -417,6 +440,24 @@ class _Chunk:
             cnt["sat_r"] += (sat_r_buf[:rows] & mask).sum(axis=0)
             cnt["sat_l"] += (sat_l_buf[:rows] & mask).sum(axis=0)
 
+        # ---- the compiled step's arguments (kernels.control_step documents each)
+        plant_args = (qpos, qvel, ctrl, qfrc, xfrc, a, dof_r, dof_l, self.chassis)
+        nx, ny, nth = streams.noise
+        scratch = (th, e1, phr_m, phl_m, v, w, zx, zy, zth, xh, yh, thh, tau_r, tau_l, tau_d)
+        flags = (sat, sat_r, sat_l, active)
+        act = (has_td, td, has_force, fd, all_torque, any_torque, torque_mode, float(vpt),
+               float(emf), v_max_r, v_max_l, float(tau_max), max_err_sq)
+        rows_buf = (metrics.tau_r, metrics.tau_l, metrics.sat, sat_r_buf, sat_l_buf,
+                    metrics.heading, ex_buf, ey_buf)
+        est_code = np.array([_EST_CODE[e] for e in est], dtype=np.int64)
+        kind, loc = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        for inner, lo, hi in inners:
+            kind[lo:hi] = _INNER_CODE[type(inner)]
+            loc[lo:hi] = np.arange(hi - lo)
+        inner_args = _inner_args(inners, first=True)
+        first_step = True
+        outer_args = (outer.k1, outer.k2, outer.k3, outer._b)
+        bad = np.zeros(n, dtype=np.int64)
         k0 = 0
         rows = 0
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
@@ -447,15 +488,21 @@ class _Chunk:
                     for i in nan_steps[k]:
                         if active[i]:
                             qvel[i, dof_r] = math.nan
-                # heading, finiteness, encoders + odometry (eq 3.9-3.10), pose measurement
-                have = bool(streams.any_arrived[j])
-                nx, ny, nth = streams.noise
-                finite = kernels.sense(qpos, qvel, a, dof_r, dof_l, has_enc, enc_r[j],
-                                       enc_l[j], half_r, r_over_2l, th, e1, phr_m, phl_m, v, w,
-                                       have, streams.arrived[j], nx[j], ny[j], nth[j], zx, zy,
-                                       zth)
-                if not finite:  # non-finite state (NaN and inf propagate through the sum)
-                    for i in np.flatnonzero(~np.isfinite(e1) & active).tolist():
+                # the whole step but the physics, compiled (kernels.control_step)
+                t = k * dt
+                n_bad = kernels.control_step(
+                    j, t, k > 0, est_code, plant_args,
+                    (has_enc, enc_r, enc_l, half_r, r_over_2l, streams.any_arrived[j],
+                     streams.arrived, nx, ny, nth), scratch, flags, ekf._prm_predict,
+                    ekf._prm_update, outer_args, ref_buf, kind, loc, inner_args, act,
+                    rows_buf, bad)
+                if first_step:  # the sliding loops' s_dot filter runs from the second step
+                    for inner, _, _ in inners:
+                        inner._has_prev = True
+                    inner_args = _inner_args(inners, first=False)
+                    first_step = False
+                if n_bad:
+                    for i in np.flatnonzero(bad == 1).tolist():  # non-finite state
                         g = q_good[i].tolist()
                         x0, y0 = g[a], g[a + 1]
                         t0 = yaw_from_quat_wxyz(*g[a + 3:a + 7])
@@ -463,57 +510,14 @@ class _Chunk:
                                    f"y = {y0:.4f} m, theta = {t0:.4f} rad", j)
                         qpos[i] = q_good[i]
                         qvel[i] = 0.0
-                    if not active.any():
-                        break
-                np.copyto(q_good, qpos)
-                if k:
-                    ekf.predict(v, w)
-                if have:
-                    ekf.update(zx, zy, zth, streams.arrived[j])
-                if est_all == "ekf":
-                    xh, yh, thh = ekf.x, ekf.y, ekf.th
-                elif est_all == "truth":
-                    xh, yh, thh = X, Y, th
-                elif est_all == "measurement":
-                    xh, yh, thh = zx, zy, zth
-                else:
-                    for dst, tru, zz, ee in ((xh, X, zx, ekf.x), (yh, Y, zy, ekf.y),
-                                             (thh, th, zth, ekf.th)):
-                        dst[:] = tru
-                        np.copyto(dst, zz, where=use_meas)
-                        np.copyto(dst, ee, where=use_ekf)
-                # reference and controllers
-                x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot = ref_buf[:, j]
-                v_c, w_c, v_c_dot, w_c_dot, _, _, _ = outer.command(
-                    x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot, xh, yh, thh, v, w)
-                for inner, lo, hi in inners:
-                    tr, tl = inner.torque(v_c[lo:hi], w_c[lo:hi], v_c_dot[lo:hi],
-                                          w_c_dot[lo:hi], v[lo:hi], w[lo:hi])
-                    tau_r[lo:hi] = tr
-                    tau_l[lo:hi] = tl
-                t = k * dt
-                # disturbances, actuator, metric rows
-                over = kernels.actuate(
-                    t, qpos, a, dof_r, dof_l, self.chassis, ctrl, qfrc, xfrc, has_td, td,
-                    has_force, fd, all_torque, any_torque, torque_mode, vpt, emf, v_max_r,
-                    v_max_l, tau_max, phr_m, phl_m, tau_r, tau_l, tau_d, sat, sat_r, sat_l, th,
-                    x_r, y_r, th_r, metrics.tau_r[j], metrics.tau_l[j], metrics.sat[j],
-                    sat_r_buf[j], sat_l_buf[j], metrics.heading[j], ex_buf[j], ey_buf[j],
-                    active, max_err_sq)
-                for inner, lo, hi in inners:
-                    inner.notify_saturation(sat[lo:hi])
-                if over:  # exact test, (x_r - x)^2 + (y_r - y)^2 > max_error^2
-                    sub(x_r, X, out=e1)
-                    sub(y_r, Y, out=e2)
-                    mul(e1, e1, out=e3)
-                    mul(e2, e2, out=e4)
-                    add(e3, e4, out=e3)
-                    for i in np.flatnonzero((e3 > max_err_sq) & active).tolist():
-                        stop(i, k, f"tracking error {hypot(x_r[i] - X[i], y_r[i] - Y[i]):.3f}"
+                    for i in np.flatnonzero(bad == 2).tolist():  # the tracking-error bound
+                        x_r, y_r = ref_buf[0, j, i], ref_buf[1, j, i]
+                        stop(i, k, f"tracking error {hypot(x_r - X[i], y_r - Y[i]):.3f}"
                                    f" m passed the bound limits.max_error = "
                                    f"{scs[i].max_error} m", j + 1)
                     if not active.any():
                         break
+                np.copyto(q_good, qpos)
                 # kinematic slip: the chassis moves by (vx dt, vy dt) inside its window
                 if has_slip_x:
                     np.add(X, slip_dx, out=X, where=(sd[1] <= t) & (t <= sd[2]) & (sd[0] != 0))

@@ -83,6 +83,10 @@ class BatchedEKF:
         self._r = (self._r0, self._r1, self._r2)
         self._cnt_predict = (self.n_predict, self._n_po)
         self._cnt_update = (self.n_updates, self.n_rejected, self._n_consec, self.n_reacquired)
+        self._prm_predict = (self._s, self._p, self._q, bool(self._has_q), self._qv, self._qw,
+                             self._cnt_predict, self._pending, float(self.dt))
+        self._prm_update = (self._s, self._p, self._r, self.gate, self._no_gate,
+                            self._reacquire, self._cnt_update, self.nis, self._pending)
 
     @property
     def n_predict_only(self) -> np.ndarray:
@@ -91,13 +95,10 @@ class BatchedEKF:
 
     def predict(self, v: FloatArray, w: FloatArray) -> None:
         """``EKF.predict(v, w, dt)`` for every simulation (eq 4.44)."""
-        kernels.ekf_predict(self._s, self._p, self._q, self._has_q, self._qv, self._qw,
-                            self._cnt_predict, self._pending, v, w, self.dt)
+        kernels.ekf_predict(self._prm_predict, v, w)
 
     def update(self, z_x: FloatArray, z_y: FloatArray, z_th: FloatArray,
                have: BoolArray) -> BoolArray:
         """``EKF.update(z_x, z_y, z_th)`` where ``have``; returns the mask of fused ones."""
-        kernels.ekf_update(self._s, self._p, self._r, self.gate, self._no_gate,
-                           self._reacquire, self._cnt_update, self.nis, self._pending,
-                           z_x, z_y, z_th, have, self._fused)
+        kernels.ekf_update(self._prm_update, z_x, z_y, z_th, have, self._fused)
         return self._fused
