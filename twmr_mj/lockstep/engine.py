@@ -206,7 +206,6 @@ def run_tasks(tasks: Sequence[Any], nthread: int = 1, nsim: int = 512) -> list[A
 
 
 _EST_CODE = {"truth": 0, "measurement": 1, "ekf": 2}
-_INNER_CODE = {BatchedBSMC: 0, BatchedBFSMC: 1, BatchedPI: 2}
 
 
 def _inner_args(inners: list[tuple[Any, int, int]], first: bool) -> tuple[Any, ...]:
@@ -450,10 +449,8 @@ class _Chunk:
         rows_buf = (metrics.tau_r, metrics.tau_l, metrics.sat, sat_r_buf, sat_l_buf,
                     metrics.heading, ex_buf, ey_buf)
         est_code = np.array([_EST_CODE[e] for e in est], dtype=np.int64)
-        kind, loc = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-        for inner, lo, hi in inners:
-            kind[lo:hi] = _INNER_CODE[type(inner)]
-            loc[lo:hi] = np.arange(hi - lo)
+        spans = {type(inner): (lo, hi) for inner, lo, hi in inners}
+        slices = tuple(spans.get(kind, (0, 0)) for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI))
         inner_args = _inner_args(inners, first=True)
         first_step = True
         outer_args = (outer.k1, outer.k2, outer.k3, outer._b)
@@ -494,7 +491,7 @@ class _Chunk:
                     j, t, k > 0, est_code, plant_args,
                     (has_enc, enc_r, enc_l, half_r, r_over_2l, streams.any_arrived[j],
                      streams.arrived, nx, ny, nth), scratch, flags, ekf._prm_predict,
-                    ekf._prm_update, outer_args, ref_buf, kind, loc, inner_args, act,
+                    ekf._prm_update, ekf._fused, outer_args, ref_buf, slices, inner_args, act,
                     rows_buf, bad)
                 if first_step:  # the sliding loops' s_dot filter runs from the second step
                     for inner, _, _ in inners:
