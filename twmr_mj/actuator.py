@@ -22,9 +22,17 @@ constants: it runs at the control rate) and is the only place this arithmetic li
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, MutableSequence
+from collections.abc import Callable
+from typing import Protocol
 
 from twmr_mj.params import RobotParams
+
+
+class Writable(Protocol):
+    """A live input array (``data.ctrl``, ``data.qfrc_applied``, a list in tests)."""
+
+    def __setitem__(self, index: int, value: float, /) -> None: ...
+
 
 Drive = Callable[[float, float, float, float, float],
                  tuple[float, float, float, float, bool]]
@@ -77,7 +85,7 @@ class Actuator:
         """Eq 3.46 inverted for one wheel, unclipped [V] (the driver's arithmetic)."""
         return self.volt_per_torque * tau + self.emf * phi_dot
 
-    def driver(self, ctrl: MutableSequence[float], qfrc: MutableSequence[float], dof_r: int,
+    def driver(self, ctrl: Writable, qfrc: Writable, dof_r: int,
                dof_l: int) -> Drive:
         """The per-step function writing ``ctrl`` (voltages) or ``qfrc[dof_*]`` (torques)."""
         n = self._n

@@ -72,7 +72,38 @@ class AnalyticPlant:
     def warning_count(self) -> int:
         return 0
 
-    # the layout accessors of ``twmr_mj.plant.Plant`` (the run pipeline uses only these)
+    def warning_text(self) -> str:
+        return "MuJoCo warning"  # never asked: the analytic plant raises no warnings
+
+    # ``twmr_mj.plant_api.RobotPlant``: what the run pipeline uses (as ``Plant``'s)
+    @property
+    def qpos(self) -> np.ndarray:
+        """qpos in the MJCF robot's layout, live."""
+        a: np.ndarray = self.data.qpos
+        return a
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """qvel in the MJCF robot's layout, live."""
+        a: np.ndarray = self.data.qvel
+        return a
+
+    @property
+    def ctrl(self) -> np.ndarray:
+        """Armature voltages [V], live."""
+        a: np.ndarray = self.data.ctrl
+        return a
+
+    @property
+    def qfrc_applied(self) -> np.ndarray:
+        """Applied generalised forces, live (wheel torques at 6, 7)."""
+        a: np.ndarray = self.data.qfrc_applied
+        return a
+
+    def set_timestep(self, dt: float) -> None:
+        """The RK4 step [s]."""
+        self.model.opt.timestep = dt
+
     root_qpos_adr = _root_qpos
     wheel_qpos_adr = _wheel_qpos
     wheel_dofs = _wheel_qvel

@@ -58,6 +58,7 @@ from twmr_mj.frames import FRAME_FIELDS, FRAME_INDEX, Recorder, TraceRecorder
 from twmr_mj.metrics import MetricsAccumulator
 from twmr_mj.params import RobotParams
 from twmr_mj.plant import Plant
+from twmr_mj.plant_api import RobotPlant
 from twmr_mj.plugins import InnerLoop
 from twmr_mj.scenario import Scenario
 
@@ -256,7 +257,7 @@ class Pipeline:
 
     sc: Scenario
     nominal: RobotParams
-    plant: Plant | AnalyticPlant
+    plant: RobotPlant
     physics_step: Callable[[], None]
     reference_rows: Callable[[int], list[list[float]]]
     command: Command
@@ -322,26 +323,25 @@ def build(sc: Scenario, *, trace_every: float | None = None,
         reference_rows=reference_rows, command=command, inner=inner, ekf=ekf,
         metrics=MetricsAccumulator(sc.control_dt, steady_from=sc.duration / 2),
         actuator=actuator,
-        drive=actuator.driver(plant.data.ctrl, plant.data.qfrc_applied, dof_r, dof_l),
+        drive=actuator.driver(plant.ctrl, plant.qfrc_applied, dof_r, dof_l),
         measurements=MeasurementStream(sc, meas_every), sinks=sinks,
         strides=[1 if r.rate is None else max(1, round(1.0 / (r.rate * dt))) for r in sinks],
         trace=trace, progress=progress, n_steps=n_steps, meas_every=meas_every)
 
 
-def _make_plant(sc: Scenario, params: RobotParams, physics: str) -> Plant | AnalyticPlant:
-    plant: Plant | AnalyticPlant
+def _make_plant(sc: Scenario, params: RobotParams, physics: str) -> RobotPlant:
+    plant: RobotPlant
     if physics == "mujoco":
         plant = Plant(params)
     elif physics == "analytic":
         plant = AnalyticPlant(params, "simplified", sc.physics_dt)
     else:
         raise ValueError(f"physics = {physics!r}: expected mujoco or analytic")
-    if abs(plant.model.opt.timestep - sc.physics_dt) > 0:
-        plant.model.opt.timestep = sc.physics_dt
+    plant.set_timestep(sc.physics_dt)
     return plant
 
 
-def _physics_step(sc: Scenario, plant: Plant | AnalyticPlant) -> Callable[[], None]:
+def _physics_step(sc: Scenario, plant: RobotPlant) -> Callable[[], None]:
     """n_substeps physics steps, as one call without arguments."""
     if isinstance(plant, Plant):
         return functools.partial(mujoco.mj_step, plant.model, plant.data, sc.n_substeps)
@@ -366,7 +366,6 @@ class _Stop:
 def steps(p: Pipeline) -> _Stop:
     """The control loop (hot: everything is a local, the step body is written out)."""
     sc, plant = p.sc, p.plant
-    data = plant.data
     dof_r, dof_l = plant.wheel_dofs
     td_step, td_until, td_amp, td_omega = sc.torque_disturbance
     has_torque_dist = bool(td_step or td_amp)
@@ -387,7 +386,13 @@ def steps(p: Pipeline) -> _Stop:
     progress = p.progress
     progress_stride = max(1, n_steps // 100)
     measurements = p.measurements
-    qpos, qvel, qfrc = data.qpos, data.qvel, data.qfrc_applied
+    # The encoders and the pose are qvel / qpos, not MuJoCo's sensors (encoder_*_speed,
+    # pose_*): mj_step evaluates the sensors before it integrates, so after the step
+    # sensordata lags qpos / qvel by one physics step (measured: 0.16 rad/s on a wheel, 1e-6 m).
+    # Current sensors need mj_step split into mj_step1 (sensors) / mj_step2, which gives the
+    # same state bit for bit but two more binding calls per control step, a second mj_step1
+    # after the slip disturbance moves qpos, and nothing to read on the analytic plant.
+    qpos, qvel, qfrc = plant.qpos, plant.qvel, plant.qfrc_applied
     n_dropped = n_outliers = 0
     nan_step = round(sc.faults["nan_at"] / dt) if sc.faults["nan_at"] > 0 else -1
     q_good = qpos.tolist()  # the last state that was finite
@@ -502,7 +507,7 @@ def steps(p: Pipeline) -> _Stop:
             if progress is not None and k % progress_stride == 0:
                 progress(k / n_steps)
             if k % 1000 == 999 and warning_count():
-                reason = _warning_text(plant)
+                reason = plant.warning_text()
                 break
     except KeyboardInterrupt:
         reason = INTERRUPTED
@@ -513,7 +518,7 @@ def steps(p: Pipeline) -> _Stop:
 def _frame(t: float, q: list[float], a: int, th: float, ref: tuple[float, float, float],
            est: tuple[float, float, float], z: tuple[float, float, float],
            act: tuple[float, float, float, float], inner: Any,
-           vel: tuple[float, float, float, float], plant: Plant | AnalyticPlant,
+           vel: tuple[float, float, float, float], plant: RobotPlant,
            pc: np.ndarray, have_z: bool, sat: bool) -> tuple[float, ...]:
     """One frame in ``FRAME_FIELDS`` order (eq 4.4 errors in the robot frame)."""
     x, y = q[a], q[a + 1]
@@ -537,7 +542,7 @@ def finish(p: Pipeline, stop: _Stop) -> RunResult:
     reason = stop.reason
     previous_handler = _second_interrupt_exits() if stop.interrupted else None
     if not reason and plant.warning_count():
-        reason = _warning_text(plant)
+        reason = plant.warning_text()
     if p.progress is not None:
         p.progress(1.0)
     status: Status = "interrupted" if stop.interrupted else "stopped" if reason else "completed"
@@ -617,9 +622,3 @@ def _pose_of(q: list[float], a: int) -> tuple[float, float, float]:
     """(x, y, yaw) from a qpos list whose free joint starts at index a."""
     return q[a], q[a + 1], yaw_from_quat_wxyz(q[a + 3], q[a + 4], q[a + 5], q[a + 6])
 
-
-def _warning_text(plant: Plant | AnalyticPlant) -> str:
-    for i, w in enumerate(plant.data.warning):
-        if w.number:
-            return f"MuJoCo warning {mujoco.mjtWarning(i).name} (x{w.number})"
-    return "MuJoCo warning"

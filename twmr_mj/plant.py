@@ -177,7 +177,35 @@ class Plant:
         g = self.params.gear_ratio
         return float(f[self._motor[0]] * g), float(f[self._motor[1]] * g)
 
-    # ---- layout and switches the run pipeline uses (one definition for both plants) ------
+    # ---- what the run pipeline uses (``twmr_mj.plant_api.RobotPlant``, both plants) -------
+    @property
+    def qpos(self) -> NDArray[np.float64]:
+        """``data.qpos``, live."""
+        a: NDArray[np.float64] = self.data.qpos
+        return a
+
+    @property
+    def qvel(self) -> NDArray[np.float64]:
+        """``data.qvel``, live."""
+        a: NDArray[np.float64] = self.data.qvel
+        return a
+
+    @property
+    def ctrl(self) -> NDArray[np.float64]:
+        """``data.ctrl`` (armature voltages [V]), live."""
+        a: NDArray[np.float64] = self.data.ctrl
+        return a
+
+    @property
+    def qfrc_applied(self) -> NDArray[np.float64]:
+        """``data.qfrc_applied``, live."""
+        a: NDArray[np.float64] = self.data.qfrc_applied
+        return a
+
+    def set_timestep(self, dt: float) -> None:
+        """The physics timestep [s] (``model.opt.timestep``)."""
+        self.model.opt.timestep = dt
+
     @property
     def root_qpos_adr(self) -> int:
         """Index of the free joint in ``qpos``: x, y, z, qw, qx, qy, qz from here."""
@@ -232,6 +260,13 @@ class Plant:
     def warning_count(self) -> int:
         """Total number of MuJoCo warnings raised since the last reset."""
         return int(sum(w.number for w in self.data.warning))
+
+    def warning_text(self) -> str:
+        """The first MuJoCo warning raised, as a stop reason (``MuJoCo warning NAME (xN)``)."""
+        for i, w in enumerate(self.data.warning):
+            if w.number:
+                return f"MuJoCo warning {mujoco.mjtWarning(i).name} (x{w.number})"
+        return "MuJoCo warning"
 
     def reduced_mass_matrix(self) -> NDArray[np.float64]:
         """M_hat = S^T M S from MuJoCo's own mass matrix (``mj_fullM``), in wheel speeds.
