@@ -85,15 +85,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0 if report.passed else 1
 
 
-# Thesis Table 5.1 (nominal; ITAE, IAE, ISE) for the trajectories it reports.
-THESIS_TABLE_5_1 = {
-    "circle": {"bsmc": (1.2815e-2, 1.19165e-2, 1.396e-4), "bfsmc": (7.057e-3, 5.7238e-3, 1.289e-5)},
-    "infinity": {"bsmc": (3.513, 0.235, 4.589e-3), "bfsmc": (0.6206, 4.208e-2, 6.14e-5)},
-    "spiral": {"bsmc": (0.398805, 0.330423, 4.05274e-2),
-               "bfsmc": (6.8624e-2, 5.2625e-2, 1.0087e-3)},
-}
-
-
 class _Progress:
     """A one-line progress bar on stderr, only when stderr is a terminal."""
 
@@ -202,12 +193,10 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     return _stop_code(result)
 
 
-def _improvement(bsmc: float, bfsmc: float) -> float:
-    """Eq 5.3: (P_BSMC - P_BFSMC) / P_BSMC x 100 [%]."""
-    return 100.0 * (bsmc - bfsmc) / bsmc if bsmc else float("nan")
-
-
 def _cmd_compare(args: argparse.Namespace) -> int:
+    from twmr_mj import thesis as thesis_mod
+    from twmr_mj.reproduce import improvement
+
     results: dict[str, RunResult] = {}
     stopped = []
     code = 0
@@ -227,9 +216,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     sc = next(iter(results.values())).scenario
     keys = ("itae", "iae", "ise")
     both = "bsmc" in results and "bfsmc" in results
-    imp = ([_improvement(results["bsmc"].metrics[k], results["bfsmc"].metrics[k]) for k in keys]
+    imp = ([improvement(results["bsmc"].metrics[k], results["bfsmc"].metrics[k]) for k in keys]
            if both else [math.nan] * 3)
-    thesis = THESIS_TABLE_5_1.get(sc.trajectory)
+    thesis = thesis_mod.TABLE_5_1.get(sc.trajectory)
     if args.json:
         doc = {"scenario": sc.name, "runs": {c: r.summary() for c, r in results.items()},
                "improvement_pct": dict(zip(keys, imp, strict=True)), "thesis": thesis}
@@ -249,7 +238,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         if thesis:
             for c in ("bsmc", "bfsmc"):
                 print(f"{c + ' (thesis)':<{width}} " + " ".join(f"{v:>11.4g}" for v in thesis[c]))
-            timp = [_improvement(b, f) for b, f in zip(thesis["bsmc"], thesis["bfsmc"],
+            timp = [improvement(b, f) for b, f in zip(thesis["bsmc"], thesis["bfsmc"],
                                                          strict=True)]
             print(f"{'thesis impr. %':<{width}} {timp[0]:>11.2f} {timp[1]:>11.2f} {timp[2]:>11.2f}")
     for line in stopped:
@@ -517,13 +506,15 @@ class _Outputs:
 
 
 def _compare_markdown(results: dict[str, RunResult]) -> str:
+    from twmr_mj.reproduce import improvement
+
     keys = ("itae", "iae", "ise", "max_error", "effort", "chattering", "saturation_time")
     lines = ["| controller | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
     for c, r in results.items():
         lines.append(f"| {c} | " + " | ".join(f"{r.metrics.get(k, math.nan):.4g}"
                                                for k in keys) + " |")
     if "bsmc" in results and "bfsmc" in results:
-        imp = [_improvement(results["bsmc"].metrics[k], results["bfsmc"].metrics[k])
+        imp = [improvement(results["bsmc"].metrics[k], results["bfsmc"].metrics[k])
                for k in keys[:3]]
         lines += ["", "BFSMC improvement over BSMC (eq 5.3): "
                   + ", ".join(f"{k.upper()} {v:.2f} %" for k, v in zip(keys, imp, strict=False))]

@@ -28,19 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from twmr_mj import loop, scenario
+from twmr_mj import atomic, loop, scenario, thesis
 
-Triple = tuple[float, float, float]
-
-# Thesis values (ITAE, IAE, ISE): Table 5.1 (nominal), 5.3 (disturbance), 5.4 (friction).
-THESIS: dict[str, dict[str, Triple]] = {
-    "circle": {"bsmc": (1.2815e-2, 1.19165e-2, 1.396e-4), "bfsmc": (7.057e-3, 5.7238e-3, 1.289e-5)},
-    "infinity": {"bsmc": (3.513, 0.235, 4.589e-3), "bfsmc": (0.6206, 4.208e-2, 6.14e-5)},
-    "spiral": {"bsmc": (0.398805, 0.330423, 4.05274e-2),
-               "bfsmc": (6.8624e-2, 5.2625e-2, 1.0087e-3)},
-    "infinity_disturbed": {"bsmc": (7.129, 0.7606, 2.861e-2), "bfsmc": (1.439, 0.1353, 5.685e-4)},
-    "circle_friction": {"bsmc": (5.879, 0.3714, 1.853e-3), "bfsmc": (1.676, 0.1073, 1.861e-4)},
-}
+THESIS = thesis.RESULTS
+"""The thesis's (ITAE, IAE, ISE), Tables 5.1, 5.3, 5.4 (``twmr_mj.thesis``)."""
 PHYSICS = {"mujoco": ("voltage", "MuJoCo, DC motors"),
            "analytic": ("torque", "analytic thesis-style plant, ideal torques")}
 KEYS = ("itae", "iae", "ise")
@@ -113,15 +104,23 @@ def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out:
     """Per experiment: x-y paths, tracking error and both wheel torques of the example runs
     on MuJoCo (BSMC solid, BFSMC dashed, start and end marked); chattering in steady state
     (figure 5.38); the EKF figure."""
-    from twmr_mj.study.report import STYLE, _plt
+    from twmr_mj.study.report import figure_style
 
-    plt = _plt()
+    with figure_style():
+        return _write_figures(results, names, out)
+
+
+def _write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
+                   ) -> dict[str, list[str]]:
+    from twmr_mj.plots import subplots
+    from twmr_mj.study.report import STYLE
+
     figs: dict[str, list[str]] = {}
     for e in names:
         tr = {c: results[Job(e, c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}
         if not all(tr.values()):
             continue
-        fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
+        fig, ax = subplots(1, 3, figsize=(15, 4.4))
         ref = tr["bsmc"]
         ax[0].plot(ref["x_r"], ref["y_r"], color="0.6", lw=3, label="reference", zorder=1)
         for c in ("bsmc", "bfsmc"):
@@ -143,10 +142,9 @@ def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out:
         fig.tight_layout()
         name = f"{e}.png"
         fig.savefig(out / name, dpi=110)
-        plt.close(fig)
         figs[e] = [name]
     if "circle" in names:  # figure 5.38: chattering on the circle, 2 s of steady state
-        fig, ax = plt.subplots(figsize=(9, 3.6))
+        fig, ax = subplots(figsize=(9, 3.6))
         for c in ("bsmc", "bfsmc"):
             t, st = results[Job("circle", c, "mujoco")]["trace"], STYLE[c]
             window = (t["t"] >= 20) & (t["t"] <= 22)
@@ -157,9 +155,8 @@ def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
         fig.tight_layout()
         fig.savefig(out / "chattering.png", dpi=110)
-        plt.close(fig)
         figs["chattering"] = ["chattering.png"]
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig, ax = subplots(1, 2, figsize=(12, 4.6))
     for i, name in enumerate(EKF_CHECK):
         t = results[Job(name, "bsmc", "mujoco")]["trace"]
         ax[i].plot(t["z_x"], t["z_y"], ".", ms=1, color="0.7", label="measurement")
@@ -170,7 +167,6 @@ def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out:
         ax[i].legend(loc="upper right")
     fig.tight_layout()
     fig.savefig(out / "ekf.png", dpi=110)
-    plt.close(fig)
     figs["ekf"] = ["ekf.png"]
     return figs
 
@@ -337,9 +333,7 @@ def update_readme(readme: Path, table: str) -> None:
     if not pattern.search(text):
         raise ValueError(f"{readme}: no {README_BEGIN} ... {README_END} markers")
     new = pattern.sub(lambda _: f"{README_BEGIN}\n{table}\n{README_END}", text)
-    tmp = readme.with_suffix(".md.tmp")
-    tmp.write_text(new, encoding="utf-8")
-    tmp.replace(readme)
+    atomic.write_text(readme, new)
 
 
 def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
@@ -368,8 +362,5 @@ def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
     write_report(study, out / "study")
     figs = write_figures(results, names, out)
     text = report(study, results, figs)
-    tmp = out / "report.md.tmp"
-    tmp.write_text(text, encoding="utf-8")
-    path = out / "report.md"
-    tmp.replace(path)
+    path = atomic.write_text(out / "report.md", text)
     return path, headline_table(study)

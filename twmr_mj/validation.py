@@ -349,15 +349,12 @@ def run_suite(params: RobotParams | None = None, model: Model = "precise",
 
 def write_plots(report: Report, out_dir: Path) -> list[Path]:
     """PNG overlays per program: x-y paths and wheel speeds, MuJoCo vs analytic."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from twmr_mj.plots import subplots
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for r in report.programs:
-        fig, (ax_xy, ax_w) = plt.subplots(1, 2, figsize=(11, 4.5))
+        fig, (ax_xy, ax_w) = subplots(1, 2, figsize=(11, 4.5))
         ax_xy.plot(r.analytic.x, r.analytic.y, "k-", lw=2.5, alpha=0.4,
                    label=f"analytic ({report.model})")
         ax_xy.plot(r.mujoco.x, r.mujoco.y, "C0--", lw=1.2, label="MuJoCo")
@@ -374,6 +371,5 @@ def write_plots(report: Report, out_dir: Path) -> list[Path]:
         slug = r.program.replace("<", "_lt_").replace(">", "_gt_")
         path = out_dir / f"validate_{report.model}_{slug}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         paths.append(path)
     return paths

@@ -18,6 +18,8 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from twmr_mj import atomic
+
 
 class OutputPathError(ValueError):
     """An output path that cannot be written: one line naming the flag, the path and why."""
@@ -83,4 +85,4 @@ def _probe_writable(folder: Path, where: str) -> None:
 
 def commit(partial: Path, final: Path) -> None:
     """Move a complete recording into place (one atomic step; replaces ``final``)."""
-    os.replace(partial, final)
+    atomic.commit(partial, final)

@@ -14,13 +14,16 @@ Files written into the study folder by :func:`write_report`:
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import functools
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
+from twmr_mj import atomic, plots
 from twmr_mj.study import experiments as exps
 from twmr_mj.study.core import (
     CONTROL_PERIODS,
@@ -38,6 +41,8 @@ from twmr_mj.study.core import (
 from twmr_mj.study.stats import BETTER, NO_DIFFERENCE
 
 __all__ = ["json_safe", "write_report"]
+
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 STYLE = {  # controller: line style, marker, colour (distinct in grey print too)
     "bsmc": {"linestyle": "-", "marker": "o", "color": "#1f4e79", "label": "BSMC"},
@@ -163,28 +168,35 @@ def what_holds(result: StudyResult, protocol: str, experiment: str) -> str:
 
 
 # ---- figures --------------------------------------------------------------------------------
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    plt.rcParams.update({"font.size": 10, "axes.grid": True, "grid.alpha": 0.3,
-                         "legend.fontsize": 9})
-    return plt
+FIGURE_RC = {"font.size": 10, "axes.grid": True, "grid.alpha": 0.3, "legend.fontsize": 9}
+"""The study's and the reproduction report's figure style (set for their figures only)."""
 
 
+def figure_style() -> contextlib.AbstractContextManager[None]:
+    """``FIGURE_RC`` for the figures made inside (restored on exit)."""
+    return plots.style(FIGURE_RC)
+
+
+def _styled(fn: _F) -> _F:
+    """Make ``fn``'s figures in ``figure_style()``."""
+    @functools.wraps(fn)
+    def styled(*args: Any, **kwargs: Any) -> Any:
+        with figure_style():
+            return fn(*args, **kwargs)
+    return cast(_F, styled)
+
+
+@_styled
 def forest_plot(result: StudyResult, path: Path) -> Path | None:
     """Relative paired differences with their intervals, one panel per key metric."""
     metrics = [m for m in KEY_METRICS if m in result.metrics]
     if not metrics:
         return None
-    plt = _plt()
     names = list(result.config.experiments)
     protocols = list(result.config.protocols)
     ncols = min(3, len(metrics))
     nrows = -(-len(metrics) // ncols)
-    fig, grid = plt.subplots(nrows, ncols, figsize=(4.2 * ncols + 1.8,
+    fig, grid = plots.subplots(nrows, ncols, figsize=(4.2 * ncols + 1.8,
                                                     (0.36 * len(names) + 1.3) * nrows + 0.6),
                              sharey=True, squeeze=False)
     axes = [a for row in grid for a in row]
@@ -230,19 +242,18 @@ def forest_plot(result: StudyResult, path: Path) -> Path | None:
         fig.legend(handles, labels, loc="lower center", ncol=len(handles), frameon=False)
     fig.tight_layout(rect=(0, 0.06 if handles else 0, 1, 0.95))
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
 
 
+@_styled
 def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None:
     """Steady-state IAE against chattering as the switching gains are scaled."""
     pts = [p for p in result.pareto if p.experiment == experiment]
     if not pts:
         return None
-    plt = _plt()
     ss_key = "ss_iae" if "ss_iae" in result.metrics else "iae"
     ch_key = "ss_chattering" if "ss_chattering" in result.metrics else "chattering"
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = plots.subplots(figsize=(6.4, 4.8))
     lost: list[str] = []
     for c in CONTROLLERS:
         st = STYLE[c]
@@ -281,7 +292,6 @@ def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
 
 
@@ -428,9 +438,7 @@ def write_report(result: StudyResult, out: Path, command: str = "") -> list[Path
             figures[f"pareto_{name}"] = p.name
             written.append(p)
     md = out / "report.md"
-    tmp = out / "report.md.tmp"
-    tmp.write_text(report_text(result, figures, command), encoding="utf-8")
-    tmp.replace(md)
+    atomic.write_text(md, report_text(result, figures, command))
     js = out / "study.json"
     js.write_text(json.dumps(json_safe({**result.summary(), "design_draws":
                                         result.plan.design.as_dict()}), indent=2,

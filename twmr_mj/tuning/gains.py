@@ -81,6 +81,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twmr_mj import atomic
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.scenario import ScenarioError
 
@@ -404,7 +405,12 @@ def _toml_value(v: Any) -> str:
 
 def dumps_gains(gains: Mapping[str, Mapping[str, float]],
                 tuning: Mapping[str, Any] | None = None, comment: Iterable[str] = ()) -> str:
-    """A gains file's text (floats written with repr: they read back bit for bit)."""
+    """A gains file's text (floats written with repr: they read back bit for bit).
+
+    Written by hand rather than with tomli-w: tomli-w has no comments (the header says where
+    the gains came from) and breaks arrays longer than 100 characters one element per line,
+    so the committed files in ``scenarios/tuned/`` would not come out byte for byte again
+    (checked with tomli-w 1.2.0: every one differs, in ``cost_averaged_over``)."""
     lines = [f"# {c}" if c else "#" for c in comment]
     if tuning:
         lines += ["", "[tuning]"]
@@ -424,12 +430,7 @@ def dumps_gains(gains: Mapping[str, Mapping[str, float]],
 def save_gains(path: str | Path, gains: Mapping[str, Mapping[str, float]],
                tuning: Mapping[str, Any] | None = None, comment: Iterable[str] = ()) -> Path:
     """Write a gains file atomically (a temporary file renamed over ``path``)."""
-    p = Path(path)
-    text = dumps_gains(gains, tuning, comment)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(p)
-    return p
+    return atomic.write_text(path, dumps_gains(gains, tuning, comment))
 
 
 def apply_gains(data: Mapping[str, Any], gains: Mapping[str, Mapping[str, float]]

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -39,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from twmr_mj import atomic
 from twmr_mj.tuning import batch
 from twmr_mj.tuning.gains import GainVector, apply_gains, save_gains
 from twmr_mj.tuning.pso import PSO, PSOError
@@ -276,9 +276,7 @@ def _read_checkpoint(path: Path, config: TuneConfig) -> dict[str, Any]:
 
 
 def _write_json_atomic(path: Path, doc: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc), encoding="utf-8")
-    os.replace(tmp, path)
+    atomic.write_text(path, json.dumps(doc))
 
 
 def tune(config: TuneConfig, handle: batch.ExecutorHandle | Any, *,
@@ -523,14 +521,11 @@ def _json_safe(v: Any) -> Any:
 
 def convergence_plot(result: TuneResult, path: Path) -> Path:
     """Best and mean swarm cost per iteration (log scale) as a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from twmr_mj.plots import subplots
 
     c = result.config
     it = np.arange(1, len(result.history) + 1)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = subplots(figsize=(7, 4.2))
     ax.semilogy(it, result.history, "C0o-", ms=3, label="best so far")
     mean = np.array(result.mean_history, dtype=float)
     ok = np.isfinite(mean)
@@ -546,5 +541,4 @@ def convergence_plot(result: TuneResult, path: Path) -> Path:
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
