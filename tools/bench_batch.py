@@ -10,10 +10,12 @@ relative to bare mj_step (issue 11's target: <= 1.3 at nsim >= 128 on one core).
         [--end-to-end] [--memory]
 
 ``--end-to-end`` adds, on 2 workers: the 30 x 30 PSO tune of the circle (BFSMC, 900 runs of
-30 s) on the batch engine and on the per-run process pool, and a 1,000-draw Monte Carlo sweep
-of the spiral (both controllers, 2,000 runs) on the batch engine, each as a ratio to the
-physics floor measured in the same run (900 x 30,000 bare mj_steps over 2 cores). Targets
-(issue 11): tune <= 100 s, sweep <= 180 s. ``--memory`` runs 10,000 short runs through the
+30 s) and a 1,000-draw Monte Carlo sweep of the spiral (both controllers, 2,000 runs), each on
+the batch engine and on the per-run process pool (``--phases`` picks), each as a ratio to the
+physics floor (its runs' steps of bare mj_step over 2 cores) measured around it: in wall time,
+and in CPU time (this process and its workers), which another process's load on a shared
+machine does not inflate; CPU time / 2 is the wall time on 2 idle cores. Targets (issue 11):
+tune <= 100 s, sweep <= 180 s. ``--memory`` runs 10,000 short runs through the
 engine in chunks and prints the process's resident memory every 1,000 runs.
 """
 
@@ -21,9 +23,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import mujoco
 from mujoco.batch import Batch
@@ -31,6 +36,8 @@ from mujoco.batch import Batch
 from twmr_mj import scenario
 from twmr_mj.lockstep import run_batch
 from twmr_mj.plant import Plant
+
+PHASES = ("tune-batch", "tune-pool", "sweep-batch", "sweep-pool")
 
 
 def bare_mj_step(steps: int) -> float:
@@ -97,35 +104,85 @@ def memory(n_runs: int = 10_000, chunk: int = 256) -> None:
             print(f"  {done:>6,} runs: VmRSS {rss:7.1f} MB ({rss - first:+.1f} MB)")
 
 
-def end_to_end(mj: float, workers: int = 2) -> None:
-    """The 30 x 30 tune on both engines and the 1,000-draw sweep, against the physics floor."""
+def _cpu() -> float:
+    """CPU seconds used so far by this process and its reaped children (the pool's workers)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _mj_cpu(steps: int = 20_000) -> tuple[float, float]:
+    """(wall, CPU) seconds per bare mj_step, measured now."""
+    plant = Plant()
+    plant.data.ctrl[:] = (6.0, 5.0)
+    mujoco.mj_step(plant.model, plant.data, 100)
+    w0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(steps // 100):
+        mujoco.mj_step(plant.model, plant.data, 100)
+    n = steps // 100 * 100
+    return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
+
+
+def _phase(label: str, robot_steps: float, workers: int, target: float,
+           fn: Callable[[], Any]) -> tuple[float, float]:
+    """Run fn; print its wall and CPU time against the physics floor of robot_steps bare
+    mj_steps, with mj_step timed just before and after (a shared machine's load changes by the
+    minute: the wall ratio uses the floor measured around the phase, the CPU ratio counts
+    only the work done, which other processes' load does not inflate)."""
+    w_before, c_before = _mj_cpu()
+    cpu0, t0 = _cpu(), time.perf_counter()
+    fn()
+    wall, cpu = time.perf_counter() - t0, _cpu() - cpu0
+    w_after, c_after = _mj_cpu()
+    floor_wall = robot_steps * (w_before + w_after) / 2 / workers
+    floor_cpu = robot_steps * (c_before + c_after) / 2
+    idle_wall = cpu / workers  # what the wall time is on an otherwise idle machine
+    print(f"{label}: wall {wall:7.1f} s = {wall / floor_wall:.2f}x its floor {floor_wall:.1f} s; "
+          f"CPU {cpu:7.1f} s = {cpu / floor_cpu:.2f}x the floor's {floor_cpu:.1f} CPU s; "
+          f"on 2 idle cores ~{idle_wall:.0f} s (target <= {target:.0f} s: "
+          f"{'PASS' if idle_wall <= target else 'FAIL'}); mj_step {w_before * 1e6:.2f}/"
+          f"{w_after * 1e6:.2f} us wall before/after")
+    return wall, cpu
+
+
+def end_to_end(phases: Sequence[str], workers: int = 2) -> None:
+    """The 30 x 30 tune and the 1,000-draw sweep on the chosen engines, against the floor."""
     from twmr_mj.tuning import batch, gains, sweep, tune
 
     base = scenario.load("circle", ["controller=bfsmc"]).as_dict()
     vec = gains.gain_vector("bfsmc")
-    floor = 900 * 30_000 * mj / workers
-    print(f"\nphysics floor of 900 runs of 30 s on {workers} cores: {floor:.1f} s "
-          f"(bare mj_step {mj * 1e6:.2f} us)")
-    walls = {}
+    print(f"\nend to end on {workers} workers (load average {os.getloadavg()[0]:.2f})")
+    cpus = {}
     for engine_name in ("batch", "pool"):
+        if f"tune-{engine_name}" not in phases:
+            continue
         config = tune.TuneConfig((base,), vec, particles=30, iterations=30, seed=0)
-        t0 = time.perf_counter()
-        with batch.open_executor(workers) as handle, tempfile.TemporaryDirectory() as tmp:
-            res = tune.tune(config, handle, checkpoint=Path(tmp) / "ck.json", engine=engine_name)
-        walls[engine_name] = time.perf_counter() - t0
-        print(f"tune 30 x 30 on {engine_name:>5}: {walls[engine_name]:7.1f} s = "
-              f"{walls[engine_name] / floor:.2f}x the floor; best {res.best_cost:.6g}")
-    print(f"batch engine / pool: {walls['batch'] / walls['pool']:.2f}; target <= 100 s: "
-          f"{'PASS' if walls['batch'] <= 100 else 'FAIL'}")
+
+        def run_tune(engine_name: str = engine_name, config: Any = config) -> None:
+            with batch.open_executor(workers) as handle, tempfile.TemporaryDirectory() as tmp:
+                res = tune.tune(config, handle, checkpoint=Path(tmp) / "ck.json",
+                                engine=engine_name)
+            print(f"  best cost {res.best_cost:.6g}")
+
+        _, cpus[f"tune-{engine_name}"] = _phase(f"tune 30 x 30 on {engine_name:>5}",
+                                                900 * 30_000, workers, 100, run_tune)
     spiral = scenario.load("spiral").as_dict()
     bases = sweep.bases_for(spiral, ["bsmc", "bfsmc"])
-    floor_sw = 2000 * round(spiral["duration"] / 0.001) * mj / workers
-    t0 = time.perf_counter()
-    with batch.open_executor(workers) as handle:
-        sweep.run_sweep(bases, 1000, 0, handle, engine="batch")
-    wall = time.perf_counter() - t0
-    print(f"sweep spiral -n 1000 (2,000 runs) on batch: {wall:.1f} s = {wall / floor_sw:.2f}x "
-          f"its floor {floor_sw:.1f} s; target <= 180 s: {'PASS' if wall <= 180 else 'FAIL'}")
+    for engine_name in ("batch", "pool"):
+        if f"sweep-{engine_name}" not in phases:
+            continue
+
+        def run_sweep(engine_name: str = engine_name) -> None:
+            with batch.open_executor(workers) as handle:
+                sweep.run_sweep(bases, 1000, 0, handle, engine=engine_name)
+
+        _, cpus[f"sweep-{engine_name}"] = _phase(
+            f"sweep spiral -n 1000 (2,000 runs) on {engine_name:>5}",
+            2000 * round(spiral["duration"] / 0.001), workers, 180, run_sweep)
+    for kind in ("tune", "sweep"):
+        if f"{kind}-batch" in cpus and f"{kind}-pool" in cpus:
+            print(f"{kind}: batch engine / pool (CPU): "
+                  f"{cpus[f'{kind}-batch'] / cpus[f'{kind}-pool']:.2f}")
 
 
 def main() -> None:
@@ -134,6 +191,8 @@ def main() -> None:
     ap.add_argument("--nthread", type=int, default=1)
     ap.add_argument("--nsim", type=int, nargs="+", default=[1, 32, 128, 512])
     ap.add_argument("--end-to-end", action="store_true")
+    ap.add_argument("--phases", nargs="+", default=list(PHASES), choices=PHASES,
+                    help="the end-to-end phases to run")
     ap.add_argument("--memory", action="store_true")
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f}")
@@ -151,7 +210,7 @@ def main() -> None:
     if args.memory:
         memory()
     if args.end_to_end:
-        end_to_end(mj)
+        end_to_end(args.phases)
 
 
 if __name__ == "__main__":

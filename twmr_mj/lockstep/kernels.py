@@ -11,14 +11,21 @@ Layout: each stage (sense, EKF predict, update, backstepping, one inner loop, ac
 loop over the simulations, its arguments unpacked once before the loop (a tuple unpacked inside
 a numba loop costs a reference-count pair per array and simulation: 1-2 us per robot-step,
 measured). :func:`control_step` calls the stages in the scalar loop's order, one compiled call
-per control step; the lockstep classes call the same stages on their own arrays.
+per control step (about 19 us of argument unboxing per call plus 0.23 us per robot, measured
+with 1-150 robots; ``mj_step`` is about 5 us); the lockstep classes call the same stages on
+their own arrays, so the tests of the classes against the scalar controllers test the engine's
+formulas too.
+
+Compiled once per machine: ``cache=True`` keeps the machine code beside this file in
+``__pycache__`` (or in numba's user cache folder where that is read-only); the first batch run
+after an install or an edit compiles for about 15 s, later processes load it in about 1 s.
 
 Bit-exactness with the scalar loop (``loop.run``, Python floats and ``math``):
 
 * every formula keeps the scalar method's order of operations (the expressions are copied from
   it); numba does not reassociate or contract ``a * b + c`` into a fused multiply-add unless
   ``fastmath`` is set (it is not), so + - * / and sqrt round as CPython's do;
-* ``math.cos``, ``sin``, ``atan2``, ``tanh``, ``fmod`` compile to the C library's functions,
+* ``math.cos``, ``sin``, ``atan2``, ``tanh`` and ``np.fmod`` compile to the C library's functions,
   the ones CPython's ``math`` calls (measured equal on 10^5 random inputs; the tests compare
   whole runs bit for bit). ``math.hypot`` is the exception (CPython has its own algorithm), so
   the tracking error stays on ``vec.math_map(math.hypot)``;
