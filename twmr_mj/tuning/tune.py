@@ -461,7 +461,8 @@ def source_hash() -> str:
     skip = {"cli.py", "plots.py", "reproduce.py", "validation.py"}
     h = hashlib.sha256()
     files = [(f.relative_to(root.parent).as_posix(), f) for f in sorted(root.rglob("*.py"))
-             if f.name not in skip and f.parent.name not in ("tuning", "recorders", "study")]
+             if f.name not in skip
+             and f.parent.name not in ("tuning", "recorders", "study", "commands")]
     models = paths.models_dir()
     files += [("models/" + f.relative_to(models).as_posix(), f)
               for f in sorted(models.rglob("*.xml"))]

@@ -1,0 +1,123 @@
+"""``twmr-mj compare``: BSMC vs BFSMC (and PI, and the plug-ins) on one scenario, in the
+layout of Tables 5.1 / 5.2, with the thesis's row."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+from twmr_mj.commands.common import (
+    add_run_options,
+    controller_arg,
+    dumps,
+    load_scenario,
+    run_one,
+    stop_code,
+)
+from twmr_mj.commands.outputs import Outputs, add_recording_options
+
+if TYPE_CHECKING:
+    from twmr_mj.loop import RunResult
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``compare``."""
+    cmp_ = sub.add_parser("compare", help="BSMC vs BFSMC (and the PI baseline, and every "
+                                          "installed plug-in controller) on one scenario")
+    add_run_options(cmp_, with_controller=False)
+    cmp_.add_argument("--controller", dest="extra_controllers", action="append", default=[],
+                      type=controller_arg, metavar="CONTROLLER",
+                      help="also run this controller (package.module:Class or a plug-in's "
+                           "name); repeatable")
+    add_recording_options(cmp_)
+    cmp_.set_defaults(func=run, controller=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    from twmr_mj import thesis as thesis_mod
+    from twmr_mj.reproduce import improvement
+
+    results: dict[str, RunResult] = {}
+    stopped = []
+    code = 0
+    controllers = _compare_controllers(args.extra_controllers)
+    scenarios = [load_scenario(args, c) for c in controllers]
+    outputs = Outputs.open(args, scenarios, list(controllers))
+    with outputs:
+        for controller, sc in zip(controllers, scenarios, strict=True):
+            results[controller] = r = run_one(sc, False, outputs.recorders(controller))
+            if r.message:
+                stopped.append(f"{controller}: {r.message}")
+                code = max(code, stop_code(r))
+                if code == 130:  # Ctrl-C: print what ran, skip the rest
+                    break
+        outputs.log_markdown("compare", _compare_markdown(results))
+        outputs.finish()
+    sc = next(iter(results.values())).scenario
+    keys = ("itae", "iae", "ise")
+    both = "bsmc" in results and "bfsmc" in results
+    imp = ([improvement(results["bsmc"].metrics[k], results["bfsmc"].metrics[k]) for k in keys]
+           if both else [math.nan] * 3)
+    thesis = thesis_mod.TABLE_5_1.get(sc.trajectory)
+    if args.json:
+        doc = {"scenario": sc.name, "runs": {c: r.summary() for c, r in results.items()},
+               "improvement_pct": dict(zip(keys, imp, strict=True)), "thesis": thesis}
+        print(dumps(doc))
+    else:
+        _print_table(results, imp, thesis)
+    for line in stopped:
+        print(f"twmr-mj: {line}", file=sys.stderr)
+    outputs.linger()
+    return code
+
+
+def _print_table(results: dict[str, RunResult], imp: Sequence[float],
+                 thesis: Mapping[str, Sequence[float]] | None) -> None:
+    """Tables 5.1 / 5.2's layout: our rows, the improvement (eq 5.3), the thesis's rows."""
+    from twmr_mj.reproduce import improvement
+
+    sc = next(iter(results.values())).scenario
+    print(f"{sc.name}: {sc.estimator} pose, {sc.plant} plant, {sc.duration:g} s, "
+          f"seed {sc.seed}  (Table 5.1 / 5.2 layout)")
+    width = max(16, *(len(c) + 7 for c in results))
+    print(f"{'':<{width}} {'ITAE':>11} {'IAE':>11} {'ISE':>11} {'saturated [s]':>14}")
+    for c, r in results.items():
+        m = r.metrics
+        partial = "" if r.completed else "  (partial)"
+        print(f"{c + ' (ours)':<{width}} {m['itae']:>11.4g} {m['iae']:>11.4g} "
+              f"{m['ise']:>11.4g} "
+              f"{m['saturation_time']:>14.3f}{partial}")
+    print(f"{'improvement %':<{width}} {imp[0]:>11.2f} {imp[1]:>11.2f} {imp[2]:>11.2f}")
+    if thesis:
+        for c in ("bsmc", "bfsmc"):
+            print(f"{c + ' (thesis)':<{width}} " + " ".join(f"{v:>11.4g}" for v in thesis[c]))
+        timp = [improvement(b, f) for b, f in zip(thesis["bsmc"], thesis["bfsmc"],
+                                                     strict=True)]
+        print(f"{'thesis impr. %':<{width}} {timp[0]:>11.2f} {timp[1]:>11.2f} {timp[2]:>11.2f}")
+
+
+def _compare_controllers(extra: Sequence[str]) -> list[str]:
+    """The built-in inner loops, the installed plug-ins, then ``--controller`` extras."""
+    from twmr_mj import plugins
+
+    out = plugins.available()
+    return out + [c for c in extra if c not in out]
+
+
+def _compare_markdown(results: dict[str, RunResult]) -> str:
+    from twmr_mj.reproduce import improvement
+
+    keys = ("itae", "iae", "ise", "max_error", "effort", "chattering", "saturation_time")
+    lines = ["| controller | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
+    for c, r in results.items():
+        lines.append(f"| {c} | " + " | ".join(f"{r.metrics.get(k, math.nan):.4g}"
+                                               for k in keys) + " |")
+    if "bsmc" in results and "bfsmc" in results:
+        imp = [improvement(results["bsmc"].metrics[k], results["bfsmc"].metrics[k])
+               for k in keys[:3]]
+        lines += ["", "BFSMC improvement over BSMC (eq 5.3): "
+                  + ", ".join(f"{k.upper()} {v:.2f} %" for k, v in zip(keys, imp, strict=False))]
+    return "\n".join(lines)

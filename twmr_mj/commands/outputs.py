@@ -1,0 +1,151 @@
+"""Recording and viewing (issue 6): the rerun / MCAP options and the recorders' lifecycle
+(opened and checked before any run, closed on error, moved into place when complete)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+from twmr_mj.commands.common import UsageError
+from twmr_mj.scenario import Scenario
+
+if TYPE_CHECKING:
+    from twmr_mj.loop import Recorder
+    from twmr_mj.recorders.mcap_sink import McapFile
+    from twmr_mj.recorders.rerun_sink import RerunSession
+
+
+def add_recording_options(p: argparse.ArgumentParser, replay: bool = False) -> None:
+    g = p.add_argument_group("recording and viewing (rerun, MCAP; they combine)")
+    g.add_argument("--view", action="store_true",
+                   help="stream live to the rerun viewer (spawned; needs a display)")
+    g.add_argument("--serve", action="store_true",
+                   help="serve headless: gRPC server + web viewer on 127.0.0.1 (URL printed)")
+    g.add_argument("--serve-wait", type=float, metavar="SECONDS",
+                   help="with --serve: keep serving this long after the run (default: until "
+                        "Ctrl-C; 0: exit at once)")
+    g.add_argument("--web-port", type=int, default=9090,
+                   help="with --serve: web viewer port (default 9090; 0: any free port)")
+    g.add_argument("--grpc-port", type=int, default=9876,
+                   help="with --serve: gRPC port (default 9876; 0: any free port)")
+    if replay:
+        g.add_argument("--to", metavar="FILE.rrd", help="convert: write the replay to FILE.rrd")
+    else:
+        g.add_argument("--save", metavar="FILE.rrd", help="write the rerun recording to FILE.rrd")
+        g.add_argument("--record", metavar="FILE.mcap",
+                       help="write every control step to FILE.mcap (Foxglove schemas, protobuf)")
+        g.add_argument("--record-rate", type=float, metavar="HZ",
+                       help="MCAP frames per second of simulation (default: every control step)")
+    g.add_argument("--display-rate", type=float, metavar="HZ",
+                   help="rerun frames per second of simulation (default 50)")
+    g.add_argument("--force", action="store_true",
+                   help="replace existing output files (in one step, once complete)")
+
+
+def positive_rate(value: float | None, flag: str) -> float | None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{flag} {value:g}: expected a rate > 0 [Hz]")
+    return value
+
+
+def check_serve_flags(args: argparse.Namespace) -> None:
+    if args.serve_wait is not None:
+        if not args.serve:
+            raise UsageError("--serve-wait needs --serve")
+        if not (math.isfinite(args.serve_wait) and args.serve_wait >= 0):
+            raise UsageError(f"--serve-wait {args.serve_wait:g}: expected seconds >= 0")
+
+
+class Outputs:
+    """The recorders a command asked for, opened (every path checked) before any run.
+
+    ``with outputs:`` closes them if the block raises (a recording cut short stays at
+    ``.partial``); ``finish`` moves complete files into place; ``linger`` keeps ``--serve`` up
+    as asked and then stops the server.
+    """
+
+    def __init__(self, args: argparse.Namespace, display_rate: float | None) -> None:
+        self.args = args
+        self.display_rate = display_rate
+        self.rerun: RerunSession | None = None
+        self.mcap: McapFile | None = None
+
+    @classmethod
+    def open(cls, args: argparse.Namespace, scenarios: Sequence[Scenario],
+             runs: Sequence[str]) -> Outputs:
+        check_serve_flags(args)
+        self = cls(args, positive_rate(args.display_rate, "--display-rate"))
+        positive_rate(args.record_rate, "--record-rate")
+        if not (args.view or args.serve or args.save or args.record):
+            return self
+        from twmr_mj.recorders.paths import OutputPathError
+
+        if args.record:  # (rerun is imported only when asked for: it alone is ~90 MB of RSS)
+            from twmr_mj.recorders.mcap_sink import McapFile
+
+            try:
+                self.mcap = McapFile(args.record, force=args.force)  # opens nothing yet
+            except OutputPathError as exc:
+                raise UsageError(str(exc)) from None
+        if args.view or args.serve or args.save:
+            from twmr_mj.recorders import geometry
+            from twmr_mj.recorders.rerun_sink import RerunSession, ServeError
+
+            try:
+                sc = scenarios[0]
+                label = " vs ".join(runs) if len(runs) > 1 else sc.controller
+                self.rerun = RerunSession(
+                    save=args.save, view=args.view, serve=args.serve, runs=runs,
+                    name=f"{sc.name} {label}", force=args.force, web_port=args.web_port,
+                    grpc_port=args.grpc_port,
+                    extent=geometry.scene_extent(geometry.reference_path(sc)))
+            except (OutputPathError, ServeError) as exc:
+                raise UsageError(str(exc)) from None
+        if self.rerun is not None and self.rerun.web_url:
+            print(f"twmr-mj: serving the web viewer at {self.rerun.web_url}", file=sys.stderr,
+                  flush=True)
+        return self
+
+    def recorders(self, prefix: str) -> list[Recorder]:
+        out: list[Recorder] = []
+        if self.rerun is not None:
+            out.append(self.rerun.recorder(prefix) if self.display_rate is None
+                       else self.rerun.recorder(prefix, rate=self.display_rate))
+        if self.mcap is not None:
+            out.append(self.mcap.recorder(prefix, rate=self.args.record_rate))
+        return out
+
+    def log_markdown(self, path: str, text: str) -> None:
+        if self.rerun is not None:
+            self.rerun.log_markdown(path, text)
+
+    def finish(self) -> None:
+        for sink, path in ((self.rerun, self.args.save), (self.mcap, self.args.record)):
+            if sink is not None:
+                sink.close(complete=True)
+                if path:
+                    print(f"wrote {path}", file=sys.stderr)
+
+    def linger(self) -> None:
+        if self.rerun is None:
+            return
+        if self.args.serve:
+            if self.args.serve_wait is None:
+                print("twmr-mj: serving until Ctrl-C", file=sys.stderr, flush=True)
+            self.rerun.serve_for(self.args.serve_wait)
+        self.rerun.shutdown()
+
+    def __enter__(self) -> Outputs:
+        return self
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        if exc_type is None:
+            return
+        for sink in (self.mcap, self.rerun):
+            if sink is not None:
+                sink.close(complete=False)
+        if self.rerun is not None:
+            self.rerun.shutdown()

@@ -1,0 +1,64 @@
+"""``twmr-mj reproduce``: every chapter-5 experiment, a report beside the thesis's numbers."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from twmr_mj.commands.common import UsageError, writable_dir
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``reproduce``."""
+    rep = sub.add_parser("reproduce", help="run every chapter-5 experiment, write a report")
+    rep.add_argument("--out", default="reproduce", metavar="DIR",
+                     help="folder for report.md and its figures (default: ./reproduce)")
+    rep.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    rep.add_argument("--readme", metavar="PATH",
+                     help="also rewrite the headline table between the reproduce markers")
+    rep.add_argument("--force", action="store_true", help="replace an existing report")
+    rep.add_argument("--seed", type=int, default=0, help="seed of the study's draws (default 0)")
+    rep.add_argument("--offsets", type=int, help="initial offsets besides zero (default 16)")
+    rep.add_argument("--seeds", type=int, help="noise seeds per offset (default 5)")
+    rep.add_argument("--engine", choices=("auto", "batch", "pool"), default="auto",
+                     help="batch: lockstep chunks on mujoco.batch; pool: one run per task; auto "
+                          "(default): batch from 64 runs per worker on (same numbers)")
+    rep.add_argument("--quick", action="store_true",
+                     help="smoke test: 4 s runs, 2 offsets x 2 seeds")
+    rep.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    from twmr_mj import reproduce
+
+    out = writable_dir(args.out, "--out")
+    if (out / "report.md").exists() and not args.force:
+        raise UsageError(f"--out {args.out}: report.md exists there; use --force to replace it")
+    readme = Path(args.readme) if args.readme else None
+    if readme is not None:
+        if not readme.is_file():
+            raise UsageError(f"--readme {args.readme}: no such file")
+        if reproduce.README_BEGIN not in readme.read_text(encoding="utf-8"):
+            raise UsageError(f"--readme {args.readme}: no {reproduce.README_BEGIN} marker")
+    if args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: expected >= 1")
+    quick = 2 if args.quick else None
+    offsets = args.offsets if args.offsets is not None else quick or 16
+    seeds = args.seeds if args.seeds is not None else quick or 5
+    for flag, v in (("--offsets", offsets), ("--seeds", seeds)):
+        if v < 2:
+            raise UsageError(f"{flag} {v}: expected an integer >= 2")
+    overrides = ["duration=4"] if args.quick else []
+    start = time.perf_counter()
+    path, table = reproduce.reproduce(out, workers=args.workers, n_offsets=offsets,
+                                      n_seeds=seeds, seed=args.seed, engine=args.engine,
+                                      overrides=overrides)
+    if readme is not None:
+        reproduce.update_readme(readme, table)
+    print(table)
+    print(f"wrote {path} in {time.perf_counter() - start:.0f} s", file=sys.stderr)
+    return 0

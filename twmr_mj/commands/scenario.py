@@ -1,0 +1,50 @@
+"""``twmr-mj scenario``: run one scenario, print its metrics (figures, recordings)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from twmr_mj.commands.common import (
+    add_run_options,
+    dumps,
+    format_metrics,
+    load_scenario,
+    run_one,
+    stop_code,
+    writable_dir,
+)
+from twmr_mj.commands.outputs import Outputs, add_recording_options
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``scenario``."""
+    p = sub.add_parser("scenario", help="run one scenario and print its metrics")
+    add_run_options(p)
+    p.add_argument("--plot", metavar="DIR", help="write the thesis's figures (PNG) into DIR")
+    add_recording_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from twmr_mj import plots
+
+    sc = load_scenario(args)
+    plot_dir = writable_dir(args.plot) if args.plot else None
+    outputs = Outputs.open(args, [sc], [""])
+    with outputs:
+        result = run_one(sc, plot_dir is not None, outputs.recorders(""))
+        outputs.finish()
+    if args.json:
+        print(dumps(result.summary()))
+    else:
+        print(format_metrics(result))
+    if result.message:
+        print(f"twmr-mj: {result.message}", file=sys.stderr)
+    if plot_dir is not None and result.trace:
+        for path in plots.run_figures(result.trace, f"{sc.name} {sc.controller}", plot_dir,
+                                      f"{sc.name}_{sc.controller}"):
+            print(f"wrote {path}", file=sys.stderr)
+    outputs.linger()
+    return stop_code(result)
