@@ -238,3 +238,24 @@ def test_the_torque_map_is_the_given_models_inverse() -> None:
             a_v, a_w = (tr + tl) / (2 * C_V), (tr - tl) / (2 * C_W)
             assert other.torque(*step) == pytest.approx((cv * a_v + cw * a_w, cv * a_v - cw * a_w),
                                                         rel=1e-12)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: BSMC(BV, BW, KV, KW, ALPHA, DT),
+    lambda: PIVelocity(1.0, 0.5, 2.0, 0.5, DT),
+], ids=["bsmc", "pi"])
+def test_one_saturated_step_freezes_one_increment_only(make: object) -> None:
+    """notify_saturation(True) once, then no more calls ("not saturated"): only that step's
+    increment is dropped; each later saturation is counted again."""
+    ctrl = make()  # type: ignore[operator]
+    ctrl.torque(1.0, 0.5, 0.0, 0.0, 0.0, 0.0)  # e = (1, 0.5)
+    ctrl.notify_saturation(True)
+    for _ in range(3):
+        ctrl.torque(1.0, 0.5, 0.0, 0.0, 0.0, 0.0)
+    # increments of steps 2 and 3 committed (step 4's is pending), step 1's dropped
+    assert (ctrl.integral_v, ctrl.integral_w) == pytest.approx((2 * DT, 2 * 0.5 * DT))
+    assert ctrl.n_frozen == 1
+    ctrl.notify_saturation(True)
+    ctrl.torque(1.0, 0.5, 0.0, 0.0, 0.0, 0.0)
+    assert ctrl.n_frozen == 2
+    assert ctrl.integral_v == pytest.approx(2 * DT)
