@@ -60,7 +60,11 @@ class BatchedBackstepping:
             Backstepping(a, b, c)  # the scalar checks, one message per bad gain
         self.k1, self.k2, self.k3 = _col(k1), _col(k2), _col(k3)
         n = self.n = len(self.k1)
-        self._b = tuple(np.empty(n) for _ in range(7))
+        # k1, k2, k3 and the seven outputs as the rows of one matrix (kernels.control_step)
+        self._K = np.empty((10, n))
+        self._K[0], self._K[1], self._K[2] = self.k1, self.k2, self.k3
+        self.k1, self.k2, self.k3 = self._K[0], self._K[1], self._K[2]
+        self._b = tuple(self._K[3:])
 
     def command(
         self, x_r: FloatArray, y_r: FloatArray, th_r: FloatArray, v_r: FloatArray,
@@ -94,9 +98,11 @@ class _BatchedInner:
         """Per simulation: was the torque last returned clipped (freezes that increment)."""
         np.copyto(self.saturated, saturated)
 
-    def _state(self) -> tuple[np.ndarray, ...]:
-        return (self.saturated, self.n_frozen, self.int_v, self.int_w, self._inc_v,
-                self._inc_w, self.e_v, self.e_w)
+    def _pack(self, floats: tuple[str, ...]) -> None:
+        """Move the per-simulation arrays into one matrix per dtype (``kernels.pack``)."""
+        self._F = kernels.pack(self, floats, self.n, np.float64)
+        self._I = kernels.pack(self, kernels.INNER_INTS, self.n, np.int64)
+        self._B = kernels.pack(self, kernels.INNER_BOOLS, self.n, np.bool_)
 
 
 class _BatchedSliding(_BatchedInner):
@@ -113,8 +119,6 @@ class _BatchedSliding(_BatchedInner):
         self.s1_dot, self.s2_dot = np.zeros(n), np.zeros(n)
         self.u1, self.u2 = np.zeros(n), np.zeros(n)
         self._has_prev = False
-        self._st = (*self._state(), self.s1, self.s2, self.s1_dot, self.s2_dot, self.u1,
-                    self.u2, self.tau_r, self.tau_l)
 
 
 class BatchedBSMC(_BatchedSliding):
@@ -127,9 +131,10 @@ class BatchedBSMC(_BatchedSliding):
             BSMC(*args, dt, model=model, s_dot_tau=s_dot_tau)  # the scalar checks
         super().__init__(beta_v, beta_w, dt, model, s_dot_tau)
         self.k_v, self.k_w, self.alpha = _col(k_v), _col(k_w), _col(alpha)
-        self._prm = (self._st, float(self.dt), float(self._g), float(self._inv_dt),
-                     float(self._c_v), float(self._c_w), self.beta_v, self.beta_w, self.k_v,
-                     self.k_w, self.alpha)
+        self._pack(kernels.BSMC_FLOATS)
+        self._scalars = (float(self.dt), float(self._g), float(self._inv_dt), float(self._c_v),
+                         float(self._c_w))
+        self._prm = kernels.bsmc_args(self._F, self._I, self._B, *self._scalars)
 
     def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
                w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -176,9 +181,12 @@ class BatchedBFSMC(_BatchedSliding):
         if u1._lookup[1:] != u2._lookup[1:] or not np.array_equal(u1._table, u2._table):
             raise ValueError("BatchedBFSMC: both fuzzy terms need the same surface")
         self._u1, self._u2 = u1, u2
-        self._prm = (self._st, float(self.dt), float(self._g), float(self._inv_dt),
-                     float(self._c_v), float(self._c_w), self.beta_v, self.beta_w,
-                     *u1._lookup, u1._gains, u2._gains)
+        self.ks_v, self.ksd_v, self.ko_v = u1._gains
+        self.ks_w, self.ksd_w, self.ko_w = u2._gains
+        self._pack(kernels.BFSMC_FLOATS)
+        self._scalars = (float(self.dt), float(self._g), float(self._inv_dt), float(self._c_v),
+                         float(self._c_w), *u1._lookup)
+        self._prm = kernels.bfsmc_args(self._F, self._I, self._B, *self._scalars)
 
     def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
                w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -202,9 +210,9 @@ class BatchedPI(_BatchedInner):
         super().__init__(len(kp_v), dt, model)
         self.kp_v, self.ki_v = _col(kp_v), _col(ki_v)
         self.kp_w, self.ki_w = _col(kp_w), _col(ki_w)
-        self._st = (*self._state(), self.tau_r, self.tau_l)
-        self._prm = (self._st, float(self.dt), float(self._c_v), float(self._c_w), self.kp_v,
-                     self.ki_v, self.kp_w, self.ki_w)
+        self._pack(kernels.PI_FLOATS)
+        self._scalars = (float(self.dt), float(self._c_v), float(self._c_w))
+        self._prm = kernels.pi_args(self._F, self._I, self._B, *self._scalars)
 
     def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
                w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -209,15 +209,15 @@ _EST_CODE = {"truth": 0, "measurement": 1, "ekf": 2}
 
 
 def _inner_args(inners: list[tuple[Any, int, int]], first: bool) -> tuple[Any, ...]:
-    """``kernels.control_step``'s ``inner``: (has_prev, prm) of the BSMC, BFSMC and PI loops
-    of the chunk, an empty loop of that kind where the chunk has none (the kernel's argument
-    types stay the same)."""
+    """``kernels.control_step``'s ``inner``: (has_prev, F, I, B, scalars) of the BSMC, BFSMC
+    and PI loops of the chunk, an empty loop of that kind where the chunk has none (the
+    kernel's argument types stay the same)."""
     by_kind = {type(inner): inner for inner, _, _ in inners}
     dt = inners[0][0].dt
     out = []
     for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI):
         inner = by_kind.get(kind) or _empty_inner(kind, dt)
-        out.append((not first, inner._prm))
+        out.append((not first, inner._F, inner._I, inner._B, inner._scalars))
     return tuple(out)
 
 
@@ -373,7 +373,9 @@ class _Chunk:
         n_steps = self.n_steps
         k_end = int(n_steps.max())
         finish_steps = set(n_steps.tolist()) - {k_end}
-        active = np.ones(n, dtype=bool)
+        flag_rows = np.zeros((4, n), dtype=bool)  # sat, sat_r, sat_l, active
+        active = flag_rows[3]
+        active[:] = True
         ids: np.ndarray | None = None
         reason = [""] * n
         t_stop = [0.0] * n
@@ -396,15 +398,9 @@ class _Chunk:
         sat_l_buf = np.zeros((BLOCK, n), dtype=bool)
         ex_buf, ey_buf = np.zeros((BLOCK, n)), np.zeros((BLOCK, n))  # x - x_r, y - y_r
         # scratch
-        e1 = np.empty(n)  # the finiteness sum
-        th = np.empty(n)
-        v, w = np.empty(n), np.empty(n)
-        phr_m, phl_m = np.empty(n), np.empty(n)
-        zx, zy, zth = (_col([p[j] for p in self.pose0]) for j in range(3))
-        xh, yh, thh = np.empty(n), np.empty(n), np.empty(n)
-        tau_r, tau_l = np.empty(n), np.empty(n)
-        sat_r, sat_l, sat = (np.empty(n, dtype=bool) for _ in range(3))
-        tau_d = np.zeros(n)
+        scratch_rows = np.zeros((15, n))  # kernels._sense documents the rows
+        for row, j in ((6, 0), (7, 1), (8, 2)):  # zx, zy, zth: the start pose
+            scratch_rows[row] = [p[j] for p in self.pose0]
         hypot = math.hypot
         substeps = scs[0].n_substeps
         has_enc = streams.has_encoder_noise
@@ -442,8 +438,6 @@ class _Chunk:
         # ---- the compiled step's arguments (kernels.control_step documents each)
         plant_args = (qpos, qvel, ctrl, qfrc, xfrc, a, dof_r, dof_l, self.chassis)
         nx, ny, nth = streams.noise
-        scratch = (th, e1, phr_m, phl_m, v, w, zx, zy, zth, xh, yh, thh, tau_r, tau_l, tau_d)
-        flags = (sat, sat_r, sat_l, active)
         act = (has_td, td, has_force, fd, all_torque, any_torque, torque_mode, float(vpt),
                float(emf), v_max_r, v_max_l, float(tau_max), max_err_sq)
         rows_buf = (metrics.tau_r, metrics.tau_l, metrics.sat, sat_r_buf, sat_l_buf,
@@ -452,8 +446,8 @@ class _Chunk:
         spans = {type(inner): (lo, hi) for inner, lo, hi in inners}
         slices = tuple(spans.get(kind, (0, 0)) for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI))
         inner_args = _inner_args(inners, first=True)
+        ekf_args = (ekf._F, ekf._I, ekf._B, bool(ekf._has_q), float(ekf.dt))
         first_step = True
-        outer_args = (outer.k1, outer.k2, outer.k3, outer._b)
         bad = np.zeros(n, dtype=np.int64)
         k0 = 0
         rows = 0
@@ -490,9 +484,8 @@ class _Chunk:
                 n_bad = kernels.control_step(
                     j, t, k > 0, est_code, plant_args,
                     (has_enc, enc_r, enc_l, half_r, r_over_2l, streams.any_arrived[j],
-                     streams.arrived, nx, ny, nth), scratch, flags, ekf._prm_predict,
-                    ekf._prm_update, ekf._fused, outer_args, ref_buf, slices, inner_args, act,
-                    rows_buf, bad)
+                     streams.arrived, nx, ny, nth), scratch_rows, flag_rows, ekf_args,
+                    outer._K, ref_buf, slices, inner_args, act, rows_buf, bad)
                 if first_step:  # the sliding loops' s_dot filter runs from the second step
                     for inner, _, _ in inners:
                         inner._has_prev = True

@@ -60,8 +60,8 @@ class BatchedEKF:
         self.p00, self.p01, self.p02 = col("_p00"), col("_p01"), col("_p02")
         self.p11, self.p12, self.p22 = col("_p11"), col("_p12"), col("_p22")
         self._r0, self._r1, self._r2 = col("_r0"), col("_r1"), col("_r2")
-        self._q = (col("_qx"), col("_qy"), col("_qth"))
-        self._has_q = any(bool(q.any()) for q in self._q)
+        self._qx, self._qy, self._qth = col("_qx"), col("_qy"), col("_qth")
+        self._has_q = any(bool(q.any()) for q in (self._qx, self._qy, self._qth))
         self._no_gate = np.array([f.gate is None for f in filters])
         self.gate = np.array([np.inf if f.gate is None else f.gate for f in filters])
         self.dt = float(dt)
@@ -77,16 +77,12 @@ class BatchedEKF:
         self._n_po = np.zeros(n, dtype=np.int64)
         self._pending = np.zeros(n, dtype=bool)
         self._fused = np.zeros(n, dtype=bool)
-        # the kernels' argument tuples (views of the arrays above, updated in place)
-        self._s = (self.x, self.y, self.th)
-        self._p = (self.p00, self.p01, self.p02, self.p11, self.p12, self.p22)
-        self._r = (self._r0, self._r1, self._r2)
-        self._cnt_predict = (self.n_predict, self._n_po)
-        self._cnt_update = (self.n_updates, self.n_rejected, self._n_consec, self.n_reacquired)
-        self._prm_predict = (self._s, self._p, self._q, bool(self._has_q), self._qv, self._qw,
-                             self._cnt_predict, self._pending, float(self.dt))
-        self._prm_update = (self._s, self._p, self._r, self.gate, self._no_gate,
-                            self._reacquire, self._cnt_update, self.nis, self._pending)
+        # one matrix per dtype, the arrays above its rows; the kernels' argument tuples
+        self._F = kernels.pack(self, kernels.EKF_FLOATS, n, np.float64)
+        self._I = kernels.pack(self, kernels.EKF_INTS, n, np.int64)
+        self._B = kernels.pack(self, kernels.EKF_BOOLS, n, np.bool_)
+        self._prm_predict, self._prm_update = kernels.ekf_args(self._F, self._I, self._B,
+                                                               bool(self._has_q), self.dt)
 
     @property
     def n_predict_only(self) -> np.ndarray:

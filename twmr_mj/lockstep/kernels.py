@@ -457,6 +457,74 @@ def ekf_update(prm, z_x, z_y, z_th, have, fused):  # type: ignore[no-untyped-def
     _ekf_update(prm, z_x, z_y, z_th, have, active, bad, fused)
 
 
+# ---- packed state: one matrix per dtype and owner ---------------------------------------------
+# Each lockstep object keeps its per-simulation arrays as the rows of one float, one int and one
+# bool matrix (the attributes are row views, :func:`pack`); the engine hands the matrices to
+# :func:`control_step`, which builds the stages' argument tuples from them in compiled code. A
+# compiled call unboxes every array it is given (0.1-0.3 us each): 45 arrays instead of 160.
+EKF_FLOATS = ("x", "y", "th", "p00", "p01", "p02", "p11", "p12", "p22", "_r0", "_r1", "_r2",
+              "_qx", "_qy", "_qth", "_qv", "_qw", "gate", "nis")
+EKF_INTS = ("n_predict", "_n_po", "n_updates", "n_rejected", "_n_consec", "n_reacquired",
+            "_reacquire")
+EKF_BOOLS = ("_no_gate", "_pending", "_fused")
+INNER_FLOATS = ("int_v", "int_w", "_inc_v", "_inc_w", "e_v", "e_w", "tau_r", "tau_l")
+SLIDING_FLOATS = (*INNER_FLOATS, "s1", "s2", "s1_dot", "s2_dot", "u1", "u2", "beta_v", "beta_w")
+BSMC_FLOATS = (*SLIDING_FLOATS, "k_v", "k_w", "alpha")
+BFSMC_FLOATS = (*SLIDING_FLOATS, "ks_v", "ksd_v", "ko_v", "ks_w", "ksd_w", "ko_w")
+PI_FLOATS = (*INNER_FLOATS, "kp_v", "ki_v", "kp_w", "ki_w")
+INNER_INTS = ("n_frozen",)
+INNER_BOOLS = ("saturated",)
+
+
+def pack(obj: object, names: tuple[str, ...], n: int, dtype: type) -> np.ndarray:
+    """Move ``obj``'s arrays ``names`` into the rows of one (len(names), n) matrix, in that
+    order, and make the attributes views of their rows."""
+    m: np.ndarray = np.empty((len(names), n), dtype=dtype)
+    for row, name in enumerate(names):
+        m[row] = getattr(obj, name)
+        setattr(obj, name, m[row])
+    return m
+
+
+@_jit
+def ekf_args(f, i, b, has_q, dt):  # type: ignore[no-untyped-def]
+    """The EKF stages' (predict, update) argument tuples from its matrices (rows as
+    :data:`EKF_FLOATS`, :data:`EKF_INTS`, :data:`EKF_BOOLS`)."""
+    s = (f[0], f[1], f[2])
+    p = (f[3], f[4], f[5], f[6], f[7], f[8])
+    predict = (s, p, (f[12], f[13], f[14]), has_q, f[15], f[16], (i[0], i[1]), b[1], dt)
+    update = (s, p, (f[9], f[10], f[11]), f[17], b[0], i[6], (i[2], i[3], i[4], i[5]), f[18],
+              b[1])
+    return predict, update
+
+
+@_jit
+def _sliding_state(f, i, b):  # type: ignore[no-untyped-def]
+    return (b[0], i[0], f[0], f[1], f[2], f[3], f[4], f[5], f[8], f[9], f[10], f[11], f[12],
+            f[13], f[6], f[7])
+
+
+@_jit
+def bsmc_args(f, i, b, dt, g, inv_dt, c_v, c_w):  # type: ignore[no-untyped-def]
+    """BSMC's ``prm`` from its matrices (rows as :data:`BSMC_FLOATS`)."""
+    return (_sliding_state(f, i, b), dt, g, inv_dt, c_v, c_w, f[14], f[15], f[16], f[17],
+            f[18])
+
+
+@_jit
+def bfsmc_args(f, i, b, dt, g, inv_dt, c_v, c_w, table, nn, last, inv_step):  # type: ignore[no-untyped-def]
+    """BFSMC's ``prm`` from its matrices (rows as :data:`BFSMC_FLOATS`) and the fuzzy table."""
+    return (_sliding_state(f, i, b), dt, g, inv_dt, c_v, c_w, f[14], f[15], table, nn, last,
+            inv_step, (f[16], f[17], f[18]), (f[19], f[20], f[21]))
+
+
+@_jit
+def pi_args(f, i, b, dt, c_v, c_w):  # type: ignore[no-untyped-def]
+    """PI's ``prm`` from its matrices (rows as :data:`PI_FLOATS`)."""
+    st = (b[0], i[0], f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7])
+    return (st, dt, c_v, c_w, f[8], f[9], f[10], f[11])
+
+
 # ---- the engine's step (engine._Chunk.run) --------------------------------------------------
 @_jit
 def _sense(j, plant, sense, scratch, active, bad):  # type: ignore[no-untyped-def]
@@ -611,36 +679,46 @@ def _actuate(j, t, plant, act, scratch, flags, ref, rows, bad):  # type: ignore[
 
 
 @_jit
-def control_step(j, t, predict, est, plant, sense, scratch, flags, ekf_p, ekf_u, fused, outer,
-                 ref, slices, inner, act, rows, bad):  # type: ignore[no-untyped-def]
+def control_step(j, t, predict, est, plant, sense, scratch_rows, flag_rows, ekf, outer, ref,
+                 slices, inner, act, rows, bad):  # type: ignore[no-untyped-def]
     """One control step of every active simulation, in the scalar loop's order: sense, EKF
     predict (if ``predict``) and update, the estimate (``est`` 0 truth, 1 measurement, 2 EKF),
     backstepping, the inner loops, actuator and metric rows, the saturation flag to the inner
     loops; at row j of the block, time ``t`` [s].
 
-    ``outer`` = (k1, k2, k3, out (7 arrays)); ``ref`` the (7, block, n) reference; ``slices``
-    = (lo, hi) of the BSMC, BFSMC and PI simulations (contiguous, empty where absent);
-    ``inner`` = ((has_prev, prm) of each). ``bad[i]`` is set to 1 where the state is not
-    finite (that simulation stops before its estimator and controllers run) and to 2 where
-    the tracking error passed its bound. Returns the number of simulations flagged."""
+    ``scratch_rows`` (15, n) as :func:`_sense`'s scratch; ``flag_rows`` (4, n) sat, sat_r,
+    sat_l, active; ``ekf`` = (F, I, B, has_q, dt) of the filter; ``outer`` the (10, n) matrix
+    k1, k2, k3, v_c, w_c, v_c_dot, w_c_dot, x_e, y_e, theta_e; ``ref`` the (7, block, n)
+    reference; ``slices`` = (lo, hi) of the BSMC, BFSMC and PI simulations (contiguous, empty
+    where absent); ``inner`` = (has_prev, F, I, B, scalars) of each. ``bad[i]`` is set to 1
+    where the state is not finite (that simulation stops before its estimator and controllers
+    run) and to 2 where the tracking error passed its bound. Returns the number flagged."""
+    sr = scratch_rows
+    scratch = (sr[0], sr[1], sr[2], sr[3], sr[4], sr[5], sr[6], sr[7], sr[8], sr[9], sr[10],
+               sr[11], sr[12], sr[13], sr[14])
+    flags = (flag_rows[0], flag_rows[1], flag_rows[2], flag_rows[3])
     active = flags[3]
-    v, w, xh, yh, thh, tau_r, tau_l = (scratch[4], scratch[5], scratch[9], scratch[10],
-                                       scratch[11], scratch[12], scratch[13])
+    v, w, xh, yh, thh, tau_r, tau_l = sr[4], sr[5], sr[9], sr[10], sr[11], sr[12], sr[13]
+    ekf_p, ekf_u = ekf_args(ekf[0], ekf[1], ekf[2], ekf[3], ekf[4])
     n_bad = _sense(j, plant, sense, scratch, active, bad)
     if predict:
         _ekf_predict(ekf_p, v, w, active, bad)
     if sense[5]:
-        _ekf_update(ekf_u, scratch[6], scratch[7], scratch[8], sense[6][j], active, bad, fused)
+        _ekf_update(ekf_u, sr[6], sr[7], sr[8], sense[6][j], active, bad, ekf[2][2])
     _estimate(est, plant, scratch, ekf_p[0], active, bad)
-    k1, k2, k3, out = outer
+    k1, k2, k3 = outer[0], outer[1], outer[2]
+    out = (outer[3], outer[4], outer[5], outer[6], outer[7], outer[8], outer[9])
     _backstepping(k1, k2, k3, ref[0, j], ref[1, j], ref[2, j], ref[3, j], ref[4, j], ref[5, j],
                   ref[6, j], xh, yh, thh, v, w, out, active, bad)
     v_c, w_c, v_c_dot, w_c_dot = out[0], out[1], out[2], out[3]
     (b_lo, b_hi), (f_lo, f_hi), (p_lo, p_hi) = slices
-    (hp_b, prm_b), (hp_f, prm_f), (_, prm_p) = inner
-    _bsmc(hp_b, prm_b, b_lo, b_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
+    ib, jf, kp = inner
+    prm_b = bsmc_args(ib[1], ib[2], ib[3], *ib[4])
+    prm_f = bfsmc_args(jf[1], jf[2], jf[3], *jf[4])
+    prm_p = pi_args(kp[1], kp[2], kp[3], *kp[4])
+    _bsmc(ib[0], prm_b, b_lo, b_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
           bad)
-    _bfsmc(hp_f, prm_f, f_lo, f_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
+    _bfsmc(jf[0], prm_f, f_lo, f_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
            bad)
     _pi(prm_p, p_lo, p_hi, v_c, w_c, v, w, tau_r, tau_l, active, bad)
     n_bad += _actuate(j, t, plant, act, scratch, flags, ref, rows, bad)
