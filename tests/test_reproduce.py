@@ -77,3 +77,14 @@ def test_readme_without_markers_is_refused(tmp_path: Path) -> None:
                          capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 2 and "marker" in out.stderr
     assert not (tmp_path / "rep").exists()
+
+
+def test_a_bad_scheduler_is_one_line_before_running(tmp_path: Path) -> None:
+    """reproduce runs on the house's executor (a process pool, or Dask with --scheduler, as
+    tune, sweep and study); a malformed address is refused before anything runs."""
+    out = subprocess.run([sys.executable, "-m", "twmr_mj.cli", "reproduce", "--out",
+                          str(tmp_path / "rep"), "--scheduler", "localhost:8786"],
+                         capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.strip().count("\n") == 0 and "--scheduler localhost:8786" in out.stderr
+    assert not (tmp_path / "rep").exists()

@@ -16,6 +16,8 @@ def add_parser(sub: Any) -> None:
     rep.add_argument("--out", default="reproduce", metavar="DIR",
                      help="folder for report.md and its figures (default: ./reproduce)")
     rep.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    rep.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                     help="run on this Dask scheduler instead of a local process pool")
     rep.add_argument("--readme", metavar="PATH",
                      help="also rewrite the headline table between the reproduce markers")
     rep.add_argument("--force", action="store_true", help="replace an existing report")
@@ -35,6 +37,13 @@ def run(args: argparse.Namespace) -> int:
 
     from twmr_mj import reproduce
 
+    if args.scheduler is not None:
+        from twmr_mj.tuning.batch import BatchError, check_scheduler
+
+        try:
+            check_scheduler(args.scheduler)
+        except BatchError as exc:
+            raise UsageError(str(exc)) from None
     out = writable_dir(args.out, "--out")
     if (out / "report.md").exists() and not args.force:
         raise UsageError(f"--out {args.out}: report.md exists there; use --force to replace it")
@@ -56,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     path, table = reproduce.reproduce(out, workers=args.workers, n_offsets=offsets,
                                       n_seeds=seeds, seed=args.seed, engine=args.engine,
-                                      overrides=overrides)
+                                      overrides=overrides, scheduler=args.scheduler)
     if readme is not None:
         reproduce.update_readme(readme, table)
     print(table)
