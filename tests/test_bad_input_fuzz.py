@@ -19,25 +19,16 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from twmr_mj import cli, scenario
-from twmr_mj.scenario import NUMBER, SCHEMA, ScenarioError
+from twmr_mj.scenario import ScenarioError
+from twmr_mj.scenario_schema import NUMBER, TREE, VEC3_NONNEG, Rule, leaf_keys
 
 COUNTS = {"tried": 0, "clean": 0}
 SETTINGS = settings(max_examples=300, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
-def leaves(schema: dict[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[tuple[str, ...],
-                                                                             Any]]:
-    out = []
-    for k, rule in schema.items():
-        if isinstance(rule, dict):
-            out += leaves(rule, (*prefix, k))
-        elif rule != "free":
-            out.append(((*prefix, k), rule))
-    return out
-
-
-LEAVES = leaves(SCHEMA)
+# every key that holds a value (free tables are checked by their owner), in schema order
+LEAVES = [(tuple(k.path.split(".")), k.rule) for k in leaf_keys() if k.rule.kind == "value"]
 
 
 def toml_value(v: Any) -> str:
@@ -66,15 +57,15 @@ def to_toml(path: tuple[str, ...], value: Any) -> str:
     return f"[{'.'.join(path[:-1])}]\n{path[-1]} = {toml_value(value)}\n"
 
 
-def bad_values(rule: Any) -> st.SearchStrategy[Any]:
+def bad_values(rule: Rule) -> st.SearchStrategy[Any]:
     junk = st.one_of(st.text(string.ascii_letters, max_size=8), st.booleans(),
                      st.lists(st.integers(), max_size=3), st.dictionaries(
                          st.sampled_from(["a", "b"]), st.integers(), max_size=2))
-    if rule == "vec3>=0":
+    if rule is VEC3_NONNEG:
         return st.one_of(junk, st.lists(st.floats(0, 1), min_size=0, max_size=2),
                          st.lists(st.floats(-10, -1e-3), min_size=3, max_size=3),
                          st.just([math.nan, 0.0, 0.0]))
-    types, predicate, _ = rule
+    types, predicate = rule.types, rule.test
     if types == NUMBER:
         nonfinite = st.sampled_from([math.nan, math.inf, -math.inf])
         out = [junk.filter(lambda v: not isinstance(v, (int, float)) or isinstance(v, bool)),
@@ -144,7 +135,7 @@ def assert_valid_by_construction(path: Path) -> None:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise AssertionError(f"malformed TOML loaded as a scenario: {text!r} ({exc})") from exc
-    unknown = set(data) - set(SCHEMA)
+    unknown = set(data) - set(TREE)
     assert not unknown, f"{text!r} loaded with unknown keys {unknown}"
 
 

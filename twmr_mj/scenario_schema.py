@@ -1,0 +1,447 @@
+"""The scenario schema: every key of a scenario file in one table, ``SCHEMA``.
+
+Each entry is a :class:`Key`: its dotted path, its rule (type and range, with the text an error
+gives), its default, its unit and its documentation. Everything else is made from the table:
+
+* ``DEFAULTS``, the nested dict a scenario file's keys are merged into;
+* ``TREE``, the nested lookup the validator walks (:func:`validate`), with the key order of
+  ``SCHEMA`` (the order an "unknown key" error lists them in);
+* the key documentation: :func:`key_rows`, printed by ``twmr-mj list --keys``.
+
+A table (``[timing]``) is an entry of its own (rule :data:`TABLE`, unit ``-``), placed before
+its keys; ``trajectory_params`` is a free table (:data:`FREE_TABLE`: checked by the
+reference's own constructor). A key without a default (``robot``, ``gains_file.*``,
+``plant_change.*``) is left out of ``DEFAULTS``. Unitless values have the unit ``-``.
+
+The checks that relate two keys (``control_dt`` a multiple of ``physics_dt``, a window's end
+after its start, ...) are :func:`check_relations`; they are said in those keys' docs too.
+
+Plain dataclasses, not pydantic or msgspec: the rules are a type and a bound, the error text of
+every key is fixed (tests pin it; pydantic's and msgspec's would have to be translated back),
+``bool`` must not pass for a number and NaN/inf never, and the schema is read as data (for
+defaults, docs and the bad-input tests) more than it is used to parse.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from twmr_mj import plugins, references
+
+CONTROLLERS = ("bsmc", "bfsmc", "pi")
+ESTIMATORS = ("ekf", "measurement", "truth")
+PLANT_MODES = ("voltage", "torque")
+
+NUMBER = (int, float)
+UNITLESS = "-"
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run: one line naming file, key and expectation."""
+
+
+class _Absent:
+    """The default of a key that has none (left out of ``DEFAULTS``)."""
+
+    def __repr__(self) -> str:
+        return "ABSENT"
+
+
+ABSENT: Any = _Absent()
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What a value must be, and the text an error says it expected.
+
+    Attributes:
+        type_name: the type as the documentation says it (``number``, ``integer``, ``string``...).
+        types: the Python types accepted (``bool`` never passes for a number or an integer;
+            numbers must also be finite).
+        expect: the error's "expected ..." text, or a function giving it (for a text that
+            depends on what is installed).
+        test: the range or membership test, on a value of the right type; None: any value.
+        range: the range as the documentation says it (``> 0``, ``[0, 1]``); "" for none.
+        kind: ``value``; ``table`` (a table of keys, each its own Key) or ``free`` (a table of
+            any keys, checked elsewhere): the two have their own error texts.
+    """
+
+    type_name: str
+    types: type | tuple[type, ...]
+    expect: str | Callable[[], str]
+    test: Callable[[Any], bool] | None = None
+    range: str = ""
+    kind: str = "value"
+
+    def accepts(self, value: Any) -> bool:
+        """Whether ``value`` has the type, is finite (a number) and passes the test."""
+        if self.kind != "value":
+            return isinstance(value, Mapping)
+        ok = isinstance(value, self.types) and not isinstance(value, bool)
+        if ok and self.types == NUMBER:
+            ok = math.isfinite(value)
+        if ok and self.test is not None:
+            ok = self.test(value)
+        return bool(ok)
+
+    def expectation(self) -> str:
+        """The "expected ..." text."""
+        return self.expect() if callable(self.expect) else self.expect
+
+    def error(self, path: str, value: Any) -> str:
+        """The message for a value this rule does not accept (without the file's name)."""
+        if self.kind == "free":
+            return f"key '{path}': expected a table"
+        if self.kind == "table":
+            return f"key '{path}': expected a table, got {value!r}"
+        return f"key '{path}' = {value!r}: expected {self.expectation()}"
+
+
+def number(*, above: float | None = None, at_least: float | None = None) -> Rule:
+    """A finite number, > ``above`` or >= ``at_least`` (or any)."""
+    if above is not None:
+        lo = above
+        return Rule("number", NUMBER, f"a finite number > {above:g}", lambda x: bool(x > lo),
+                    f"> {above:g}")
+    if at_least is not None:
+        least = at_least
+        return Rule("number", NUMBER, f"a finite number >= {at_least:g}",
+                    lambda x: bool(x >= least), f">= {at_least:g}")
+    return Rule("number", NUMBER, "a finite number")
+
+
+def integer(*, at_least: int = 0, note: str = "") -> Rule:
+    """An integer >= ``at_least``; ``note`` is added to the expectation (``(0 = never)``)."""
+    return Rule("integer", int, f"an integer >= {at_least}" + (f" {note}" if note else ""),
+                lambda x: bool(x >= at_least), f">= {at_least}")
+
+
+def one_of(options: Sequence[str]) -> Rule:
+    """One of the words ``options``."""
+    return Rule("string", str, f"one of {', '.join(options)}", lambda x: x in options,
+                " | ".join(options))
+
+
+def _vec3_nonneg(v: Any) -> bool:
+    return len(v) == 3 and all(isinstance(x, NUMBER) and not isinstance(x, bool)
+                               and math.isfinite(x) and x >= 0 for x in v)
+
+
+POSITIVE = number(above=0)
+NONNEG = number(at_least=0)
+ANY_NUMBER = number()
+PROBABILITY = Rule("number", NUMBER, "a probability in [0, 1]", lambda x: bool(0 <= x <= 1),
+                   "[0, 1]")
+TEXT = Rule("string", str, "a string")
+VEC3_NONNEG = Rule("list of 3 numbers", list, "a list of 3 finite numbers >= 0", _vec3_nonneg,
+                   ">= 0 each")
+TABLE = Rule("table", dict, "a table", kind="table")
+FREE_TABLE = Rule("table", dict, "a table", kind="free")
+
+
+def _controller_expect() -> str:
+    return (f"one of {', '.join(CONTROLLERS)}, an installed plug-in controller "
+            f"({', '.join(plugins.entry_points()) or 'none installed'}) or package.module:Class")
+
+
+CONTROLLER = Rule("string", str, _controller_expect,
+                  lambda x: x in CONTROLLERS or ":" in x or x in plugins.entry_points(),
+                  " | ".join(CONTROLLERS) + " | a plug-in's name | package.module:Class")
+ROBOT = Rule("string or table", (str, dict),
+             "a robot file's name or path, or a table of its keys (twmr_mj.robot)")
+GAINS_FILE = Rule("string", str, "a path to a gains TOML, relative to the scenario")
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a scenario file.
+
+    Attributes:
+        path: dotted, as in ``--set`` (``gains.bsmc.k_v``).
+        rule: type and range (:class:`Rule`); :data:`TABLE` for a table of keys.
+        default: the value when the file does not give it; :data:`ABSENT` for none.
+        unit: SI unit (``s``, ``m``, ``rad/s``, ``N m``), ``-`` for none.
+        doc: what it is, with the thesis's equation where there is one.
+    """
+
+    path: str
+    rule: Rule
+    default: Any
+    unit: str
+    doc: str
+
+
+def _t(path: str, doc: str, default: Any = ABSENT) -> Key:
+    return Key(path, TABLE, default, UNITLESS, doc)
+
+
+def _pos(path: str, default: float, unit: str, doc: str) -> Key:
+    return Key(path, POSITIVE, default, unit, doc)
+
+
+def _nonneg(path: str, default: float, unit: str, doc: str) -> Key:
+    return Key(path, NONNEG, default, unit, doc)
+
+
+def _any(path: str, default: float, unit: str, doc: str) -> Key:
+    return Key(path, ANY_NUMBER, default, unit, doc)
+
+
+_WINDOW = "[s] from the start of the run; end >= start"
+
+SCHEMA: tuple[Key, ...] = (
+    Key("name", TEXT, "unnamed", UNITLESS, "the scenario's name"),
+    Key("description", TEXT, "", UNITLESS, "one line on what it shows"),
+    Key("trajectory", one_of(tuple(references.REFERENCES)), "circle", UNITLESS,
+        "the reference trajectory (twmr_mj.references)"),
+    Key("duration", POSITIVE, 30.0, "s", "length of the run; at least one control step"),
+    Key("controller", CONTROLLER, "bfsmc", UNITLESS,
+        "the inner loop: a built-in, an installed plug-in's name or package.module:Class "
+        "(twmr_mj.plugins)"),
+    Key("estimator", one_of(ESTIMATORS), "ekf", UNITLESS, "the pose the controller uses"),
+    Key("plant", one_of(PLANT_MODES), "voltage", UNITLESS,
+        "voltage: DC motors with the supply limit; torque: ideal wheel torques"),
+    Key("seed", integer(), 0, UNITLESS, "seeds every random draw of the run"),
+    Key("robot", ROBOT, ABSENT, UNITLESS,
+        "a robot file (twmr_mj.robot) by the name of a shipped one (models/NAME.toml) or a "
+        "path relative to the scenario, or an inline table of its keys; default the thesis's "
+        "robot, whose [simulation] physics_dt is then the default timestep"),
+    Key("trajectory_params", FREE_TABLE, {}, UNITLESS,
+        "passed to the reference's constructor, which checks them (twmr_mj.references)"),
+    _t("initial_offset", "the robot's start pose minus the reference's start pose"),
+    _any("initial_offset.x", -0.1, "m", "start offset in x"),
+    _any("initial_offset.y", 0.1, "m", "start offset in y"),
+    _any("initial_offset.theta", 0.2, "rad", "start offset in heading"),
+    _t("timing", "physics and control periods"),
+    _pos("timing.physics_dt", 0.001, "s", "MuJoCo's timestep"),
+    _pos("timing.control_dt", 0.001, "s",
+         "control period: an integer multiple of physics_dt"),
+    _t("gains", "controller gains, a table per controller; [gains.<plug-in>] holds a plug-in "
+                "controller's keyword arguments (numbers), named by its entry point or class"),
+    _t("gains.backstepping", "the Kanayama outer loop, eq 4.18"),
+    _pos("gains.backstepping.k1", 3.0, "1/s", "v_c = v_r cos(theta_e) + k1 x_e"),
+    _pos("gains.backstepping.k2", 10.0, "1/m^2", "w_c = w_r + v_r (k2 y_e + k3 sin(theta_e))"),
+    _pos("gains.backstepping.k3", 4.0, "1/m", "w_c = w_r + v_r (k2 y_e + k3 sin(theta_e))"),
+    _t("gains.bsmc", "backstepping sliding mode, eq 4.23-4.33: u = k tanh(s/alpha)"),
+    _pos("gains.bsmc.beta_v", 10.0, "1/s", "surface integral gain, v channel (eq 4.23)"),
+    _pos("gains.bsmc.beta_w", 10.0, "1/s", "surface integral gain, w channel"),
+    _pos("gains.bsmc.k_v", 2.0, "m/s^2", "switching gain, v channel"),
+    _pos("gains.bsmc.k_w", 4.0, "rad/s^2", "switching gain, w channel"),
+    _pos("gains.bsmc.alpha", 0.05, "m/s, rad/s", "boundary-layer width of tanh(s/alpha) "
+                                                "(the unit of s)"),
+    _t("gains.bfsmc", "backstepping fuzzy sliding mode, eq 4.42: u = k_u FLC(k_s s, k_sdot s_dot)"),
+    _pos("gains.bfsmc.beta_v", 10.0, "1/s", "surface integral gain, v channel"),
+    _pos("gains.bfsmc.beta_w", 10.0, "1/s", "surface integral gain, w channel"),
+    _pos("gains.bfsmc.k_s_v", 10.0, "s/m", "fuzzy input scaling of s, v channel"),
+    _pos("gains.bfsmc.k_sdot_v", 0.01, "s^2/m", "fuzzy input scaling of s_dot, v channel"),
+    _pos("gains.bfsmc.k_u_v", 3.0, "m/s^2", "fuzzy output scaling, v channel"),
+    _pos("gains.bfsmc.k_s_w", 10.0, "s/rad", "fuzzy input scaling of s, w channel"),
+    _pos("gains.bfsmc.k_sdot_w", 0.01, "s^2/rad", "fuzzy input scaling of s_dot, w channel"),
+    _pos("gains.bfsmc.k_u_w", 5.0, "rad/s^2", "fuzzy output scaling, w channel"),
+    _t("gains.pi", "the conventional PI velocity loop"),
+    _pos("gains.pi.kp_v", 20.0, "1/s", "proportional gain, v channel"),
+    _nonneg("gains.pi.ki_v", 100.0, "1/s^2", "integral gain, v channel"),
+    _pos("gains.pi.kp_w", 20.0, "1/s", "proportional gain, w channel"),
+    _nonneg("gains.pi.ki_w", 100.0, "1/s^2", "integral gain, w channel"),
+    _t("sensors", "the pose measurement and the wheel encoders"),
+    _pos("sensors.pose_rate", 100.0, "Hz", "pose measurement rate; <= 1/control_dt"),
+    Key("sensors.pose_noise_std", VEC3_NONNEG, [0.002, 0.002, 0.002], "m, m, rad",
+        "white pose noise std of x, y, theta"),
+    _nonneg("sensors.encoder_noise_std", 0.0, "rad/s", "white wheel-speed noise std"),
+    _nonneg("sensors.noise_power", 0.0, "m^2 s",
+            "pose noise as the thesis gives it (5.3): variance = power / sample time; "
+            "> 0 overrides pose_noise_std"),
+    _pos("sensors.noise_sample_time", 0.001, "s", "the sample time of noise_power"),
+    _t("ekf", "the pose estimator (twmr_mj.estimator)"),
+    _nonneg("ekf.sigma_v", 0.01, "m/s", "process noise std of the speed"),
+    _nonneg("ekf.sigma_w", 0.02, "rad/s", "process noise std of the turn rate"),
+    _nonneg("ekf.gate", 16.27, UNITLESS, "NIS gate threshold (chi-square, 3 dof); 0 = no gate"),
+    Key("ekf.reacquire_after", integer(note="(0 = never)"), 20, UNITLESS,
+        "restart from the measurement after this many consecutive gate rejections; 0 = never"),
+    _t("limits", "when a run stops"),
+    _pos("limits.max_error", 2.0, "m", "the run stops when the tracking error passes it"),
+    _t("gains_file", "a gains TOML per controller (twmr-mj tune writes them), relative to the "
+                     "scenario; its [gains.backstepping] and [gains.<controller>] apply when that "
+                     "controller runs (the scenario's own [gains.*] and --set still win)"),
+    *(Key(f"gains_file.{c}", GAINS_FILE, ABSENT, UNITLESS, f"the gains file for {c}")
+      for c in CONTROLLERS),
+    _t("disturbances", "disturbances of chapter 5"),
+    _t("disturbances.torque", "eq 5.4 on both wheels: step for t < step_until, "
+                              "sine_amplitude sin(sine_omega t) after"),
+    _any("disturbances.torque.step", 0.0, "N m", "step torque"),
+    _nonneg("disturbances.torque.step_until", 0.0, "s", "end of the step"),
+    _any("disturbances.torque.sine_amplitude", 0.0, "N m", "sine torque amplitude"),
+    _nonneg("disturbances.torque.sine_omega", 0.0, "rad/s", "sine torque frequency"),
+    _t("disturbances.force", "a world-frame force on the chassis (a push; large and short it is "
+                             "a shove that makes wheels slip)"),
+    _any("disturbances.force.fx", 0.0, "N", "force in x"),
+    _nonneg("disturbances.force.fx_start", 0.0, "s", "fx from " + _WINDOW),
+    _nonneg("disturbances.force.fx_end", 0.0, "s", "fx until " + _WINDOW),
+    _any("disturbances.force.fy", 0.0, "N", "force in y"),
+    _nonneg("disturbances.force.fy_start", 0.0, "s", "fy from " + _WINDOW),
+    _nonneg("disturbances.force.fy_end", 0.0, "s", "fy until " + _WINDOW),
+    _t("disturbances.slip", "eq 5.5 as the thesis writes it, a velocity added to the kinematics "
+                            "(x_dot = v cos(theta) + f_x): the chassis moves by (vx dt, vy dt) "
+                            "each control step in the window, on top of what the wheels do"),
+    _any("disturbances.slip.vx", 0.0, "m/s", "slip velocity in x"),
+    _nonneg("disturbances.slip.vx_start", 0.0, "s", "vx from " + _WINDOW),
+    _nonneg("disturbances.slip.vx_end", 0.0, "s", "vx until " + _WINDOW),
+    _any("disturbances.slip.vy", 0.0, "m/s", "slip velocity in y"),
+    _nonneg("disturbances.slip.vy_start", 0.0, "s", "vy from " + _WINDOW),
+    _nonneg("disturbances.slip.vy_end", 0.0, "s", "vy until " + _WINDOW),
+    _t("plant_change", "RobotParams fields changed in the MuJoCo plant only; the controllers "
+                       "keep the nominal values", {}),
+    *(Key(f"plant_change.{k}", POSITIVE, ABSENT, unit, doc) for k, unit, doc in (
+        ("m", "kg", "total mass"), ("I", "kg m^2", "yaw moment of inertia"),
+        ("d", "m", "CoM distance ahead of the wheel axle"), ("R", "m", "wheel radius"),
+        ("L", "m", "half track"), ("b_m", "N m s/rad", "viscous friction on the motor rotor"),
+        ("Ra", "ohm", "armature resistance"), ("kt", "N m/A", "motor torque constant"),
+        ("kb", "V s/rad", "motor back-EMF constant"), ("wheel_mass", "kg", "one wheel's mass"),
+        ("supply_voltage", "V", "armature voltage limit"))),
+    _t("friction", "Coulomb friction torque on each wheel (5.4.4.3)"),
+    _nonneg("friction.right", 0.0, "N m", "right wheel"),
+    _nonneg("friction.left", 0.0, "N m", "left wheel"),
+    _t("faults", "injected faults"),
+    _nonneg("faults.dropout_start", 0.0, "s",
+            "no pose measurement from here (the EKF predicts on odometry; counted)"),
+    _nonneg("faults.dropout_end", 0.0, "s", "... until here; >= dropout_start"),
+    Key("faults.dropout_probability", PROBABILITY, 0.0, UNITLESS,
+        "each pose measurement lost with this probability"),
+    Key("faults.outlier_probability", PROBABILITY, 0.0, UNITLESS,
+        "each pose measurement displaced by outlier_size with this probability"),
+    _nonneg("faults.outlier_size", 0.0, "m",
+            "an outlier's displacement, in a random direction (the EKF's gate should reject "
+            "it; counted)"),
+    _nonneg("faults.voltage_limit_right", 0.0, "V",
+            "a weak motor: a lower supply limit on the right (0 = the nominal supply)"),
+    _nonneg("faults.voltage_limit_left", 0.0, "V", "the same on the left"),
+    _nonneg("faults.nan_at", 0.0, "s",
+            "inject a non-finite wheel speed at this time (tests the stop path; 0 = never)"),
+)
+
+
+def _build_tree(schema: Sequence[Key]) -> dict[str, Any]:
+    """The nested lookup: a table's keys as a dict (in ``schema`` order), a value as its Key."""
+    tree: dict[str, Any] = {}
+    for key in schema:
+        *parents, name = key.path.split(".")
+        node = tree
+        for part in parents:
+            node = node[part]  # a table is declared before its keys
+            if not isinstance(node, dict):
+                raise TypeError(f"{key.path}: {part} is not a table")
+        node[name] = {} if key.rule.kind == "table" else key
+    return tree
+
+
+def _build_defaults(schema: Sequence[Key]) -> dict[str, Any]:
+    """The nested defaults, in ``schema`` order: a table appears when a key of it has a default
+    (or its own default is ``{}``, as ``plant_change``'s)."""
+    out: dict[str, Any] = {}
+    for key in schema:
+        if key.default is ABSENT:
+            continue
+        *parents, name = key.path.split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+        node.setdefault(name, _copy(key.default))
+    return out
+
+
+def _copy(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copy(v) for v in value]
+    return value
+
+
+TREE: dict[str, Any] = _build_tree(SCHEMA)
+DEFAULTS: dict[str, Any] = _build_defaults(SCHEMA)
+
+
+def validate(data: Mapping[str, Any], tree: Mapping[str, Any], where: str,
+             prefix: str = "") -> None:
+    """Check every key of ``data`` against ``tree`` (a table of :data:`TREE`, or any nested
+    dict of Keys and Rules); the first bad key raises.
+
+    Raises:
+        ScenarioError: ``{where}: unknown key ...`` or ``{where}: key '...' ...: expected ...``.
+    """
+    for key, value in data.items():
+        path = f"{prefix}{key}"
+        if key not in tree:
+            raise ScenarioError(f"{where}: unknown key {path!r}; expected one of "
+                                f"{', '.join(prefix + k for k in tree)}")
+        entry = tree[key]
+        if isinstance(entry, dict):
+            if not isinstance(value, Mapping):
+                raise ScenarioError(f"{where}: {TABLE.error(path, value)}")
+            validate(value, entry, where, f"{path}.")
+            continue
+        rule = entry.rule if isinstance(entry, Key) else entry
+        if not rule.accepts(value):
+            raise ScenarioError(f"{where}: {rule.error(path, value)}")
+
+
+def check_relations(data: Mapping[str, Any], where: str) -> int:
+    """The checks between keys of a complete scenario dict (defaults merged, every key valid on
+    its own), in a fixed order; returns the substep count control_dt / physics_dt.
+
+    Raises:
+        ScenarioError: the first relation that does not hold, naming the later key.
+    """
+    timing = data["timing"]
+    ratio = timing["control_dt"] / timing["physics_dt"]
+    n_sub = round(ratio)
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:
+        raise ScenarioError(f"{where}: key 'timing.control_dt' = {timing['control_dt']}: "
+                            f"expected an integer multiple of timing.physics_dt = "
+                            f"{timing['physics_dt']}")
+    if data["duration"] < timing["control_dt"]:
+        raise ScenarioError(f"{where}: key 'duration' = {data['duration']}: expected >= "
+                            f"timing.control_dt = {timing['control_dt']} s (at least one step)")
+    if data["sensors"]["pose_rate"] * timing["control_dt"] > 1 + 1e-9:
+        raise ScenarioError(f"{where}: key 'sensors.pose_rate' = {data['sensors']['pose_rate']}:"
+                            f" expected <= 1/control_dt = {1 / timing['control_dt']:g} Hz")
+    for name, prefix in (("force", "f"), ("slip", "v")):
+        table = data["disturbances"][name]
+        for axis in ("x", "y"):
+            start, end = table[f"{prefix}{axis}_start"], table[f"{prefix}{axis}_end"]
+            if end < start:
+                raise ScenarioError(f"{where}: key 'disturbances.{name}.{prefix}{axis}_end' = "
+                                    f"{end}: expected >= {prefix}{axis}_start = {start} "
+                                    "(a negative duration)")
+    faults = data["faults"]
+    if faults["dropout_end"] < faults["dropout_start"]:
+        raise ScenarioError(f"{where}: key 'faults.dropout_end' = {faults['dropout_end']}: "
+                            f"expected >= faults.dropout_start = {faults['dropout_start']}")
+    return n_sub
+
+
+def key_rows() -> Iterator[tuple[str, str, str, str, str, str]]:
+    """The documentation of every key: (key, type, default, unit, range, doc), in SCHEMA
+    order; a table's row has its doc only (``[timing]``)."""
+    for key in SCHEMA:
+        if key.rule.kind == "table":
+            yield (f"[{key.path}]", "table", "", "", "", key.doc)
+            continue
+        default = "(none)" if key.default is ABSENT else _show(key.default)
+        yield (key.path, key.rule.type_name, default, key.unit, key.rule.range, key.doc)
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, dict):
+        return "{}" if not value else repr(value)
+    return repr(value)
+
+
+def leaf_keys() -> tuple[Key, ...]:
+    """The keys that hold values (every key but the tables)."""
+    return tuple(k for k in SCHEMA if k.rule.kind != "table")
