@@ -110,7 +110,7 @@ def number(*, above: float | None = None, at_least: float | None = None) -> Rule
         least = at_least
         return Rule("number", NUMBER, f"a finite number >= {at_least:g}",
                     lambda x: bool(x >= least), f">= {at_least:g}")
-    return Rule("number", NUMBER, "a finite number")
+    return Rule("number", NUMBER, "a finite number", range="any")
 
 
 def integer(*, at_least: int = 0, note: str = "") -> Rule:
@@ -136,7 +136,7 @@ ANY_NUMBER = number()
 PROBABILITY = Rule("number", NUMBER, "a probability in [0, 1]", lambda x: bool(0 <= x <= 1),
                    "[0, 1]")
 TEXT = Rule("string", str, "a string")
-VEC3_NONNEG = Rule("list of 3 numbers", list, "a list of 3 finite numbers >= 0", _vec3_nonneg,
+VEC3_NONNEG = Rule("3 numbers", list, "a list of 3 finite numbers >= 0", _vec3_nonneg,
                    ">= 0 each")
 TABLE = Rule("table", dict, "a table", kind="table")
 FREE_TABLE = Rule("table", dict, "a table", kind="free")
@@ -149,8 +149,8 @@ def _controller_expect() -> str:
 
 CONTROLLER = Rule("string", str, _controller_expect,
                   lambda x: x in CONTROLLERS or ":" in x or x in plugins.entry_points(),
-                  " | ".join(CONTROLLERS) + " | a plug-in's name | package.module:Class")
-ROBOT = Rule("string or table", (str, dict),
+                  " | ".join(CONTROLLERS) + " | plug-in | module:Class")
+ROBOT = Rule("string|table", (str, dict),
              "a robot file's name or path, or a table of its keys (twmr_mj.robot)")
 GAINS_FILE = Rule("string", str, "a path to a gains TOML, relative to the scenario")
 
@@ -189,8 +189,6 @@ def _nonneg(path: str, default: float, unit: str, doc: str) -> Key:
 def _any(path: str, default: float, unit: str, doc: str) -> Key:
     return Key(path, ANY_NUMBER, default, unit, doc)
 
-
-_WINDOW = "[s] from the start of the run; end >= start"
 
 SCHEMA: tuple[Key, ...] = (
     Key("name", TEXT, "unnamed", UNITLESS, "the scenario's name"),
@@ -278,20 +276,20 @@ SCHEMA: tuple[Key, ...] = (
     _t("disturbances.force", "a world-frame force on the chassis (a push; large and short it is "
                              "a shove that makes wheels slip)"),
     _any("disturbances.force.fx", 0.0, "N", "force in x"),
-    _nonneg("disturbances.force.fx_start", 0.0, "s", "fx from " + _WINDOW),
-    _nonneg("disturbances.force.fx_end", 0.0, "s", "fx until " + _WINDOW),
+    _nonneg("disturbances.force.fx_start", 0.0, "s", "fx on from this time"),
+    _nonneg("disturbances.force.fx_end", 0.0, "s", "fx off at this time; >= fx_start"),
     _any("disturbances.force.fy", 0.0, "N", "force in y"),
-    _nonneg("disturbances.force.fy_start", 0.0, "s", "fy from " + _WINDOW),
-    _nonneg("disturbances.force.fy_end", 0.0, "s", "fy until " + _WINDOW),
+    _nonneg("disturbances.force.fy_start", 0.0, "s", "fy on from this time"),
+    _nonneg("disturbances.force.fy_end", 0.0, "s", "fy off at this time; >= fy_start"),
     _t("disturbances.slip", "eq 5.5 as the thesis writes it, a velocity added to the kinematics "
                             "(x_dot = v cos(theta) + f_x): the chassis moves by (vx dt, vy dt) "
                             "each control step in the window, on top of what the wheels do"),
     _any("disturbances.slip.vx", 0.0, "m/s", "slip velocity in x"),
-    _nonneg("disturbances.slip.vx_start", 0.0, "s", "vx from " + _WINDOW),
-    _nonneg("disturbances.slip.vx_end", 0.0, "s", "vx until " + _WINDOW),
+    _nonneg("disturbances.slip.vx_start", 0.0, "s", "vx on from this time"),
+    _nonneg("disturbances.slip.vx_end", 0.0, "s", "vx off at this time; >= vx_start"),
     _any("disturbances.slip.vy", 0.0, "m/s", "slip velocity in y"),
-    _nonneg("disturbances.slip.vy_start", 0.0, "s", "vy from " + _WINDOW),
-    _nonneg("disturbances.slip.vy_end", 0.0, "s", "vy until " + _WINDOW),
+    _nonneg("disturbances.slip.vy_start", 0.0, "s", "vy on from this time"),
+    _nonneg("disturbances.slip.vy_end", 0.0, "s", "vy off at this time; >= vy_start"),
     _t("plant_change", "RobotParams fields changed in the MuJoCo plant only; the controllers "
                        "keep the nominal values", {}),
     *(Key(f"plant_change.{k}", POSITIVE, ABSENT, unit, doc) for k, unit, doc in (
@@ -307,7 +305,7 @@ SCHEMA: tuple[Key, ...] = (
     _t("faults", "injected faults"),
     _nonneg("faults.dropout_start", 0.0, "s",
             "no pose measurement from here (the EKF predicts on odometry; counted)"),
-    _nonneg("faults.dropout_end", 0.0, "s", "... until here; >= dropout_start"),
+    _nonneg("faults.dropout_end", 0.0, "s", "end of the dropout; >= dropout_start"),
     Key("faults.dropout_probability", PROBABILITY, 0.0, UNITLESS,
         "each pose measurement lost with this probability"),
     Key("faults.outlier_probability", PROBABILITY, 0.0, UNITLESS,
@@ -428,7 +426,7 @@ def key_rows() -> Iterator[tuple[str, str, str, str, str, str]]:
     order; a table's row has its doc only (``[timing]``)."""
     for key in SCHEMA:
         if key.rule.kind == "table":
-            yield (f"[{key.path}]", "table", "", "", "", key.doc)
+            yield (f"[{key.path}]", "", "", "", "", key.doc)
             continue
         default = "(none)" if key.default is ABSENT else _show(key.default)
         yield (key.path, key.rule.type_name, default, key.unit, key.rule.range, key.doc)

@@ -1,5 +1,5 @@
 """``twmr-mj list``: the scenarios (with ``--scenarios``, folder by folder), the
-controllers or the robot files."""
+controllers, the robot files or the scenario keys (the schema's table)."""
 
 from __future__ import annotations
 
@@ -21,11 +21,17 @@ def add_parser(sub: Any) -> None:
                           "twmr_mj.controllers)")
     lst.add_argument("--robots", action="store_true",
                      help="list the shipped robot files instead (models/*.toml)")
+    lst.add_argument("--keys", action="store_true",
+                     help="list the keys a scenario file may hold instead: key, type, default, "
+                          "unit, range and meaning (twmr_mj.scenario_schema)")
     add_search_option(lst)
     lst.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.keys:
+        print_keys()
+        return 0
     if args.robots:
         from twmr_mj import robot as robot_mod
 
@@ -68,3 +74,20 @@ def run(args: argparse.Namespace) -> int:
             print(f"{f.stem:<24} {sc.trajectory:<10} {sc.duration:>6g} s  "
                   f"{sc.description}{robot}")
     return 2 if failed else 0
+
+
+def print_keys() -> None:
+    """The schema's table, one key a line (key, type, default, unit, range, meaning; ``-`` is
+    no unit), each table's keys under a ``[table]`` line that says what the table is."""
+    from twmr_mj import scenario_schema
+
+    rows = list(scenario_schema.key_rows())
+    header = ("key", "type", "default", "unit", "range", "meaning")
+    values = [header, *(r for r in rows if not r[0].startswith("["))]
+    widths = [max(len(r[i]) for r in values) for i in range(5)]
+    for row in [header, *rows]:
+        if row[0].startswith("["):
+            print(f"{row[0]}  {row[5]}")
+        else:
+            print("  ".join(f"{c:<{w}}" for c, w in zip(row[:5], widths, strict=True))
+                  + "  " + row[5])
