@@ -170,3 +170,10 @@ def test_the_smallest_skfuzzy_system_is_the_mamdani_where_its_samples_are_exact(
 def test_skfuzzy_evaluate_builds_the_default_system() -> None:
     out = fuzzy.skfuzzy_evaluate(np.array([-1.0, 0.4]), np.array([-1.0, -0.1]))
     np.testing.assert_allclose(out, fuzzy.mamdani([-1.0, 0.4], [-1.0, -0.1]), atol=3e-3)
+
+
+def test_skfuzzy_evaluate_keeps_a_scalar_a_scalar() -> None:
+    system = fuzzy.build_skfuzzy_system(13)
+    out = fuzzy.skfuzzy_evaluate(-1.0, -1.0, system)
+    assert out.shape == ()
+    assert float(out) == pytest.approx(8 / 9, abs=1e-12)

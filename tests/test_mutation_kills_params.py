@@ -186,3 +186,20 @@ def test_thesis_table_3_1_is_the_table_otherwise() -> None:
     assert (lit.m, lit.I, lit.d, lit.R, lit.L, lit.Ra, lit.kt, lit.kb) == (
         10.0, 5.0, 0.05, 0.075, 0.20, 8.0, 0.35, 0.35)
     assert lit.stall_torque == pytest.approx(1 * 0.35 * 12 / 8)
+
+
+def test_yaw_inertia_must_exceed_what_the_wheels_have() -> None:
+    """The bound of I is the wheels' yaw inertia about the CoM (plus the chassis's offset
+    term), found here by the volume integral; just above it a small chassis inertia is fine."""
+    p = RobotParams()
+    wheels = _wheels_yaw_inertia_about_com(p)
+    offset = p.chassis_mass * (p.chassis_com_x - p.d) ** 2
+    small = RobotParams(I=wheels + offset + 0.5)
+    assert small.chassis_inertia_zz == pytest.approx(0.5, rel=1e-4)
+    with pytest.raises(ParameterError) as info:
+        RobotParams(I=0.01)
+    msg = str(info.value)
+    assert msg.startswith("RobotParams.I = 0.01: expected > ")
+    assert msg.endswith(" kg m^2 (the wheels alone have that much yaw inertia about the CoM)")
+    bound = float(msg.split("expected > ")[1].split(" ")[0])
+    assert bound == pytest.approx(wheels + offset, rel=1e-3)

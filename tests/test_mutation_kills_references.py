@@ -150,15 +150,18 @@ def test_references_default_sample_array_checks_its_times() -> None:
 
 
 def test_spiral_starts_on_the_x_axis_and_grows_one_pitch_per_turn() -> None:
-    """r = r_0 + b phi with phi = 0 at the start: (r_0, 0), and +2 pi b per turn."""
-    ref = SpiralReference(initial_radius=0.5, pitch=0.5, speed=0.5)
-    s0 = ref.sample(0.0)
-    assert (s0.x, s0.y) == pytest.approx((0.5, 0.0), abs=1e-15)
-    t = np.linspace(0.0, 30.0, 30001)
-    xy = ref.sample_array(t)[:, :2]
-    phi = np.unwrap(np.arctan2(xy[:, 1], xy[:, 0]))
-    r = np.hypot(xy[:, 0], xy[:, 1])
-    np.testing.assert_allclose(r, 0.5 + 0.5 / (2 * np.pi) * phi, rtol=1e-9)
+    """r = r_0 + b phi with phi = 0 at the start: (r_0, 0), and +2 pi b per turn. (Not the
+    defaults alone: with r_0 = pitch, a phase error of 4 pi r_0 / pitch would not show.)"""
+    for r0, pitch in ((0.5, 0.5), (0.3, 0.5), (0.2, 0.7)):
+        ref = SpiralReference(initial_radius=r0, pitch=pitch, speed=0.5)
+        s0 = ref.sample(0.0)
+        assert (s0.x, s0.y) == pytest.approx((r0, 0.0), abs=1e-15)
+        assert ref.sample_array([0.0])[0, :2] == pytest.approx((r0, 0.0), abs=1e-15)
+        t = np.linspace(0.0, 30.0, 30001)
+        xy = ref.sample_array(t)[:, :2]
+        phi = np.unwrap(np.arctan2(xy[:, 1], xy[:, 0]))
+        r = np.hypot(xy[:, 0], xy[:, 1])
+        np.testing.assert_allclose(r, r0 + pitch / (2 * np.pi) * phi, rtol=1e-9)
 
 
 @pytest.mark.parametrize("ref", [SpiralReference(), SpiralReference(0.2, 1.5, 0.8),
@@ -187,3 +190,15 @@ def test_times_are_converted_to_floats() -> None:
 def test_factory_refuses_a_name_that_is_not_a_string() -> None:
     with pytest.raises(TrajectoryError, match=r"^unknown trajectory 3; valid trajectories"):
         make_reference(3)  # type: ignore[arg-type]
+
+
+def test_stair_holds_its_first_level_from_the_start_and_allows_short_gaps() -> None:
+    """levels[0] holds from t = 0 (the first table time only orders the table), also when the
+    last level differs from it; gaps shorter than a second are fine."""
+    ref = StairReference(times=(0.0, 10.0, 20.0), levels=(1.0, 2.0, 5.0), transition=4.0)
+    assert ref.sample(0.0).y == 1.0 and ref.sample(7.0).y == 1.0
+    assert ref.sample(15.0).y == 2.0 and ref.sample(30.0).y == 5.0
+    np.testing.assert_array_equal(ref.sample_array([0.0, 7.0, 15.0, 30.0])[:, 1],
+                                  [1.0, 1.0, 2.0, 5.0])
+    short = StairReference(times=(0.0, 0.5, 1.0), levels=(0.0, 0.1, 0.2), transition=0.4)
+    assert short.sample(2.0).y == pytest.approx(0.2)

@@ -13,8 +13,9 @@ and tuning/tune.py only the functions in scope are counted: the verdicts and the
 Full mode (no ``--sample``): runs every mutant of the modules and prints killed / all per
 module, counted on *all* the modules' mutants (a mutant the budget left unchecked counts as
 not killed, and the table says how many there are). Then the survivors' names, with
-``--diffs`` their diffs. ``--resume`` runs only the mutants without a verdict or that survived
-before: to go on where a budget stopped, or to recheck the survivors after adding tests. (mutmut
+``--diffs`` their diffs. ``--resume`` runs only the mutants not killed before (no verdict yet,
+survived, no test reached them): to go on where a budget stopped, or to recheck the survivors
+after adding tests. (mutmut
 itself drops verdicts when ``[tool.mutmut]`` or an existing test file changes; those show as
 "not checked" afterwards, and the next ``--resume`` runs them.)
 
@@ -259,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="wall-time budget in seconds, generation included (default 1800)")
     ap.add_argument("--max-children", type=int, default=1, help="mutmut workers (default 1)")
     ap.add_argument("--resume", action="store_true",
-                    help="full mode: run only the mutants not checked yet or that survived")
+                    help="full mode: run only the mutants not killed before")
     ap.add_argument("--sample", type=int, help="run a sample of N mutants across the modules")
     ap.add_argument("--seed", type=int, default=0, help="seed of the sample (default 0)")
     ap.add_argument("--floor", type=float, help="exit 1 when the sampled score is below PCT %%")
@@ -301,7 +302,7 @@ def _main(args: argparse.Namespace) -> int:
         chosen = random.Random(args.seed).sample(every, min(args.sample, len(every)))
         names = sorted(chosen)
     elif args.resume:
-        names = [k for m in modules for k, c in m.codes.items() if c is None or c == 0]
+        names = [k for m in modules for k, c in m.codes.items() if status(c) != "killed"]
     else:
         names = every
     finished = run_mutmut(names, args.max_children, deadline, log, args.verbose)
