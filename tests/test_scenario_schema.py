@@ -250,3 +250,52 @@ def test_list_keys_prints_every_key_with_type_default_unit_range_and_doc() -> No
             assert f"  {part}" in line, (key.path, part)
         if key.default is not ABSENT and not isinstance(key.default, str):
             assert f"  {key.default!r}" in line, key.path
+
+
+# --- Scenario and as_dict against the schema ----------------------------------------------------
+
+
+def _changed(key: Key) -> Any:
+    """A value for every key with a default, inside its range, unlike the default, and such
+    that the checks between keys hold (windows start 1 s, end 2 s; control_dt 4 physics_dt)."""
+    special = {"timing.physics_dt": 0.0005, "timing.control_dt": 0.002,
+               "sensors.pose_rate": 50.0, "sensors.pose_noise_std": [0.1, 0.2, 0.3],
+               "trajectory": "spiral", "controller": "bsmc", "estimator": "truth",
+               "plant": "torque", "seed": 7, "ekf.reacquire_after": 3, "name": "changed",
+               "description": "every key changed"}
+    if key.path in special:
+        return special[key.path]
+    if key.path.endswith("_start"):
+        return 1.0
+    if key.path.endswith("_end"):
+        return 2.0
+    if key.rule.range == "[0, 1]":
+        return 0.25
+    return key.default + 1.5
+
+
+def test_every_key_reaches_the_scenario_and_as_dict_round_trips(tmp_path: Path) -> None:
+    """Each key with a default, set to another value, comes back from ``as_dict`` where the
+    schema puts it (the noise power pair is resolved into pose_noise_std at load, so it is left
+    at its defaults), and ``from_dict(as_dict())`` is the same scenario."""
+    skip = {"sensors.noise_power", "sensors.noise_sample_time", "trajectory_params"}
+    keys = [k for k in leaf_keys() if k.default is not ABSENT and k.path not in skip]
+    expected = json.loads(json.dumps(TODAY_DEFAULTS))
+    overrides = []
+    for key in keys:
+        value = _changed(key)
+        assert value != key.default and key.rule.accepts(value), key.path
+        overrides.append(f"{key.path}={_toml(value)}")
+        *table, name = key.path.split(".")
+        node = expected
+        for part in table:
+            node = node[part]
+        node[name] = value
+    expected["plant_change"] = {"m": 11.0}
+    overrides.append("plant_change.m=11.0")
+    empty = tmp_path / "empty.toml"
+    empty.write_text("", encoding="utf-8")
+    sc = load(str(empty), overrides)
+    assert sc.as_dict() == expected
+    assert _types(sc.as_dict()) == _types(expected)
+    assert scenario.from_dict(sc.as_dict(), sc.source) == sc

@@ -47,7 +47,7 @@ __all__ = ["CONTROLLERS", "DEFAULTS", "ESTIMATORS", "NUMBER", "PLANT_MODES", "SC
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario (see module docstring for every key)."""
+    """A validated scenario (every key: ``SCHEMA`` in twmr_mj.scenario_schema)."""
 
     source: str
     name: str
