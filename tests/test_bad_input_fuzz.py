@@ -19,8 +19,9 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from twmr_mj import cli, scenario
+from twmr_mj.checks import NUMBER, VEC3_NONNEG, Rule
 from twmr_mj.scenario import ScenarioError
-from twmr_mj.scenario_schema import NUMBER, TREE, VEC3_NONNEG, Rule, leaf_keys
+from twmr_mj.scenario_schema import TREE, leaf_keys
 
 COUNTS = {"tried": 0, "clean": 0}
 SETTINGS = settings(max_examples=300, deadline=None,

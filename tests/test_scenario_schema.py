@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from twmr_mj import cli, scenario, scenario_schema
+from twmr_mj import checks, cli, scenario, scenario_schema
 from twmr_mj.scenario import ScenarioError, load
 from twmr_mj.scenario_schema import ABSENT, SCHEMA, TREE, UNITLESS, Key, leaf_keys
 
@@ -299,3 +299,30 @@ def test_every_key_reaches_the_scenario_and_as_dict_round_trips(tmp_path: Path) 
     assert sc.as_dict() == expected
     assert _types(sc.as_dict()) == _types(expected)
     assert scenario.from_dict(sc.as_dict(), sc.source) == sc
+
+
+# --- the rules, one helper for every module -------------------------------------------------------
+
+
+def test_the_rules_module_is_a_bottom_floor() -> None:
+    """twmr_mj.checks imports nothing of the package, so that any module (references, the
+    estimator, the controllers) can check a value with the schema's rules without a cycle."""
+    import ast
+
+    tree = ast.parse(Path(checks.__file__).read_text(encoding="utf-8"))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not {m for m in imported if m and m.startswith("twmr_mj")}
+
+
+def test_require_gives_the_scenario_wording() -> None:
+    assert checks.POSITIVE.require(2.5, "Circle.radius") == 2.5
+    for value, rule in ((0.0, checks.POSITIVE), (-1, checks.NONNEG), (math.nan, checks.ANY_NUMBER),
+                        (True, checks.POSITIVE), (1.5, checks.PROBABILITY)):
+        with pytest.raises(KeyError) as exc:
+            rule.require(value, "x.y", KeyError)
+        assert exc.value.args[0] == f"x.y = {value!r}: expected {rule.expectation()}"
+    assert checks.POSITIVE.expectation() == "a finite number > 0"
+    assert checks.NONNEG.expectation() == "a finite number >= 0"
+    assert checks.integer(note="(0 = never)").expectation() == "an integer >= 0 (0 = never)"
+    assert checks.one_of(("a", "b")).expectation() == "one of a, b"

@@ -25,12 +25,12 @@ from typing import Any
 from twmr_mj import paths, plugins, references
 from twmr_mj import robot as robot_mod
 from twmr_mj import scenario_schema as schema
+from twmr_mj.checks import NUMBER
 from twmr_mj.params import ParameterError, RobotParams
 from twmr_mj.scenario_schema import (
     CONTROLLERS,
     DEFAULTS,
     ESTIMATORS,
-    NUMBER,
     PLANT_MODES,
     SCHEMA,
     TREE,
