@@ -189,7 +189,7 @@ class McapFile:
         if self._writer is None:
             self._file = open(self.partial, "wb")  # closed in close()
             w = Writer(self._file, chunk_size=8 * 1024 * 1024, compression=CompressionType.ZSTD,
-                       index_types=IndexType.ALL)
+                       index_types=IndexType.ALL, enable_data_crcs=True)
             w.start(profile="", library=LIBRARY)
             for cls in (FrameTransform, PoseInFrame, SceneUpdate):
                 self._schemas[cls.DESCRIPTOR.full_name] = w.register_schema(
