@@ -142,6 +142,9 @@ def test_clipping_exactly_at_and_just_past_the_limits() -> None:
     out = drive(0.0, 0.0, 0.5 / emf, -0.4 / emf, 0.0)
     assert ctrl == [0.5, -0.4]  # exactly: emf * (0.5 / emf) rounds back to 0.5 here
     assert out[4] is False and act.saturated_steps == 0
+    out = drive(0.0, 0.0, -0.5 / emf, 0.4 / emf, 0.0)  # the other sign on each side
+    assert ctrl == [-0.5, 0.4]
+    assert out[4] is False and act.saturated_steps == 0
     out = drive(0.1, 0.1, 0.0, 0.0, 0.0)  # 0.83 V and 0.83 V: both clipped, positive
     assert (out[2], out[3], out[4]) == (0.5, 0.4, True)
     out = drive(-0.1, -0.1, 0.0, 0.0, 0.0)

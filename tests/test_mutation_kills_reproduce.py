@@ -42,6 +42,7 @@ def test_failed_is_every_verdict_that_is_not_a_ranking(verdict: str, failed: boo
 @pytest.mark.parametrize(("rel_diff", "words"), [
     (-0.30, "holds"),                             # 30 % >= half the thesis's 52 %
     (-CIRCLE_IMPROVEMENT / 200, "holds"),        # exactly half: the size holds
+    (-0.995 * CIRCLE_IMPROVEMENT / 200, "direction holds, size does not"),  # just under half
     (-0.20, "direction holds, size does not"),   # 20 % < 26 %
     (-0.01, "direction holds, size does not"),
 ])
