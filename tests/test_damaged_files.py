@@ -12,14 +12,18 @@ traceback, a silent restart or a mixed result.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import json
 import struct
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from twmr_mj import cli, loop, scenario
 from twmr_mj.recorders import replay
 from twmr_mj.recorders.mcap_sink import McapRecorder
+from twmr_mj.tuning import batch, gains, tune
 
 MAGIC = b"\x89MCAP0\r\n"
 NAMES = {1: "header", 2: "footer", 3: "schema", 4: "channel", 5: "message", 6: "chunk",
@@ -141,3 +145,115 @@ def test_a_cut_mcap_is_truncated_and_a_cut_summary_is_corrupt(circle_mcap: Path,
     with pytest.raises(replay.RecordingError, match="corrupt MCAP"):
         replay.open_recording(cut)
     assert replay.open_recording(cut, recover=True).mcap is not None
+
+
+# ---- tune checkpoints and gains files --------------------------------------------------------
+def _scenario(name: str = "circle", controller: str = "bfsmc") -> dict[str, Any]:
+    return scenario.load(name, [f'controller="{controller}"', "duration=0.3"]).as_dict()
+
+
+def _config(sc: dict[str, Any] | None = None, vector: Any = None) -> tune.TuneConfig:
+    return tune.TuneConfig((sc or _scenario(),), vector or gains.gain_vector("bfsmc"),
+                           particles=3, iterations=2, seed=1)
+
+
+@pytest.fixture(scope="module")
+def threads() -> Any:
+    with cf.ThreadPoolExecutor(1) as ex:
+        yield batch.ExecutorHandle(ex, 1, "threads")
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory: pytest.TempPathFactory, threads: Any) -> tuple[Path, Path]:
+    """A whole checkpoint and the gains file of one tiny tune."""
+    folder = tmp_path_factory.mktemp("tune")
+    ck = folder / "t.checkpoint.json"
+    res = tune.tune(_config(), threads, checkpoint=ck)
+    written = tune.write_outputs(res, folder / "t_bfsmc.toml")
+    return ck, written[0]
+
+
+def _resume(ck: Path, threads: Any, config: tune.TuneConfig | None = None) -> str:
+    with pytest.raises(tune.TuneError) as err:
+        tune.tune(config or _config(), threads, checkpoint=ck, resume=True)
+    text = str(err.value)
+    assert "\n" not in text and text.startswith("--resume: "), text
+    return text
+
+
+def test_a_damaged_checkpoint_is_refused_in_one_line(tuned: tuple[Path, Path], threads: Any,
+                                                     tmp_path: Path) -> None:
+    good = tuned[0].read_bytes()
+    ck = tmp_path / "ck.json"
+    ck.write_bytes(good)
+    assert tune.tune(_config(), threads, checkpoint=ck, resume=True).runs == 6  # whole: resumes
+    cases = {f"cut at {n}": good[:n] for n in (0, 1, len(good) // 3, len(good) * 2 // 3,
+                                               len(good) - 1)}
+    digits = [i for i, b in enumerate(good) if chr(b).isdigit()]
+    for i in (digits[len(digits) // 4], digits[len(digits) // 2], digits[-3]):
+        bad = bytearray(good)
+        bad[i] = ord("7") if bad[i] != ord("7") else ord("3")  # still valid JSON
+        cases[f"digit {i}"] = bytes(bad)
+    cases["not UTF-8"] = b"\xff\xfe" + good[2:]
+    cases["a list"] = b"[1, 2]"
+    doc = json.loads(good)
+    cases["version 1"] = json.dumps({**doc, "version": 1}).encode()
+    del doc["pso"]
+    cases["no swarm"] = json.dumps(doc).encode()
+    for label, content in cases.items():
+        ck.write_bytes(content)
+        text = _resume(ck, threads)
+        assert any(w in text for w in ("damaged", "cut off", "not a twmr-mj tune checkpoint",
+                                       "format version")), (label, text)
+
+
+def test_a_checkpoint_of_other_settings_or_code_is_refused(
+        tuned: tuple[Path, Path], threads: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    ck = tuned[0]
+    assert "different scenarios" in _resume(ck, threads, _config(_scenario("spiral")))
+    bsmc = _config(_scenario(controller="bsmc"), gains.gain_vector("bsmc"))
+    assert "different controller" in _resume(ck, threads, bsmc)
+    narrow = gains.gain_vector("bfsmc").with_bounds(bounds={"backstepping.k1": (1.0, 9.0)})
+    assert "different lb" in _resume(ck, threads, _config(vector=narrow))
+    monkeypatch.setattr(tune, "source_hash", lambda: "0123456789ab")
+    assert "other simulation code" in _resume(ck, threads)
+
+
+def test_cli_tune_resume_of_a_damaged_checkpoint_exits_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "c_bfsmc.toml"
+    (tmp_path / "c_bfsmc.checkpoint.json").write_text('{"version": 2, "kind": "twmr-mj tu')
+    code = cli.main(["tune", "circle", "--controller", "bfsmc", "--duration", "0.3",
+                     "--particles", "3", "--iterations", "2", "--workers", "1", "--out",
+                     str(out), "--resume"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "damaged or cut off" in err[0], err
+    assert not out.exists()
+
+
+def test_a_cut_or_damaged_gains_file_never_loads_other_gains(
+        tuned: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    text = tuned[1].read_text()
+    whole = gains.load_gains(tuned[1]).gains
+    assert gains.DIGEST_KEY in text
+    p = tmp_path / "g.toml"
+    refused = 0
+    ends = [i for i, ch in enumerate(text) if ch == "\n"]
+    cuts = sorted({*range(0, len(text), 5), *ends, *(i + 1 for i in ends), *(i - 1 for i in ends)})
+    for n in cuts:  # refused, or the same gains (a cut final newline)
+        p.write_text(text[:n])
+        try:
+            assert gains.load_gains(p).gains == whole, n
+        except scenario.ScenarioError as exc:
+            assert "\n" not in str(exc)
+            refused += 1
+    assert refused >= len(cuts) - 2
+    at = text.index("[gains.bfsmc]")
+    at += text[at:].index("= ") + 2  # the first digit of bfsmc's first gain
+    damaged_text = text[:at] + ("1" if text[at] != "1" else "2") + text[at + 1:]
+    p.write_text(damaged_text)
+    with pytest.raises(scenario.ScenarioError, match=r"do not match tuning\.gains_sha256"):
+        gains.load_gains(p)
+    code = cli.main(["sweep", "circle", "-n", "2", "--duration", "0.2", "--gains", str(p)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "gains_sha256" in err[0], err

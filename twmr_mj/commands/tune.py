@@ -64,6 +64,8 @@ def _tune(args: argparse.Namespace) -> int:
     paths = tune.output_paths(out)
     if args.resume and not paths["checkpoint"].is_file():
         raise UsageError(f"--resume: no checkpoint at {paths['checkpoint']}")
+    if args.resume:
+        tune.check_checkpoint(paths["checkpoint"], config)  # one line before any worker
     with open_batch_executor(args) as handle:
         bar, progress = _progress(args, config, handle.description)
         try:

@@ -86,6 +86,7 @@ from twmr_mj import scenario as scenario_mod
 from twmr_mj.scenario import ScenarioError
 
 __all__ = [
+    "DIGEST_KEY",
     "GAIN_VECTORS",
     "GainError",
     "GainSpec",
@@ -93,6 +94,7 @@ __all__ = [
     "GainsFile",
     "apply_gains",
     "gain_vector",
+    "gains_digest",
     "load_gains",
     "save_gains",
 ]
@@ -377,8 +379,26 @@ def load_gains(path: str | Path) -> GainsFile:
         else:
             data["gains"][table] = values
     scenario_mod.from_dict(data, where)
-    return GainsFile(p, {t: {k: float(v) for k, v in vals.items()} for t, vals in gains.items()},
-                     dict(tuning))
+    values = {t: {k: float(v) for k, v in vals.items()} for t, vals in gains.items()}
+    recorded = tuning.get(DIGEST_KEY)
+    if recorded is not None and recorded != gains_digest(values):
+        raise ScenarioError(f"{where}: the gains do not match tuning.{DIGEST_KEY}, written with "
+                            "them by `twmr-mj tune` (the file is damaged or cut off, or was "
+                            f"edited: delete the {DIGEST_KEY} line to use edited gains)")
+    return GainsFile(p, values, dict(tuning))
+
+
+DIGEST_KEY = "gains_sha256"
+"""The key of a gains file's ``[tuning]`` table holding :func:`gains_digest` of its gains."""
+
+
+def gains_digest(gains: Mapping[str, Mapping[str, float]]) -> str:
+    """sha256 of the gains (canonical JSON of the floats), to find a damaged gains file."""
+    import hashlib
+    import json
+
+    canon = {t: {k: float(v) for k, v in vals.items()} for t, vals in gains.items()}
+    return hashlib.sha256(json.dumps(canon, sort_keys=True).encode()).hexdigest()
 
 
 def _toml_key(k: str) -> str:

@@ -23,7 +23,9 @@ the tuned scenarios, and ``default_cost`` in the result is the defaults' cost.
 Checkpoints: after every iteration the swarm's full state (positions, velocities, personal
 bests, the Generator's state), the history and the settings are written atomically to a JSON
 file; :func:`tune` with ``resume=True`` continues from it exactly (the result is bit-for-bit
-the one an uninterrupted tune gives). A checkpoint made with different settings is refused.
+the one an uninterrupted tune gives). A checkpoint made with different settings or other
+simulation code (``source_hash``), or whose content does not match its sha256 digest (damaged,
+cut off, edited), is refused with one line: never a silent restart or a mixed result.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ import numpy as np
 
 from twmr_mj import atomic
 from twmr_mj.tuning import batch
+from twmr_mj.tuning import gains as gains_mod
 from twmr_mj.tuning.gains import GainVector, apply_gains, save_gains
 from twmr_mj.tuning.pso import PSO, PSOError
 
@@ -49,6 +52,7 @@ __all__ = [
     "TuneConfig",
     "TuneError",
     "TuneResult",
+    "check_checkpoint",
     "penalised_metrics",
     "tune",
     "tune_many",
@@ -56,7 +60,7 @@ __all__ = [
 ]
 
 COSTS = ("itae", "iae", "ise", "mse")
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
 
 
 class TuneError(ValueError):
@@ -255,16 +259,37 @@ Progress = Callable[[str, Mapping[str, Any]], None]
 ``"iteration"`` after each iteration (info: iteration, best, mean, elapsed)."""
 
 
-def _read_checkpoint(path: Path, config: TuneConfig) -> dict[str, Any]:
+def _digest(body: Mapping[str, Any]) -> str:
+    """sha256 of a checkpoint's content (canonical JSON): a damaged or hand-edited checkpoint
+    is refused, never resumed from with some numbers changed."""
+    import hashlib
+
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _read_checkpoint(path: Path, config: TuneConfig, code: str) -> dict[str, Any]:
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise TuneError(f"--resume: no checkpoint at {path}") from None
-    except (OSError, ValueError) as exc:
+    except UnicodeDecodeError:
+        raise TuneError(f"--resume: checkpoint {path} is damaged (not UTF-8 text); start "
+                        "without --resume to overwrite it") from None
+    except ValueError as exc:
+        raise TuneError(f"--resume: checkpoint {path} is damaged or cut off (not JSON: {exc}); "
+                        "start without --resume to overwrite it") from None
+    except OSError as exc:
         raise TuneError(f"--resume: cannot read checkpoint {path}: {exc}") from None
-    if not isinstance(doc, dict) or doc.get("version") != CHECKPOINT_VERSION:
-        raise TuneError(f"--resume: {path} is not a twmr-mj tune checkpoint (version "
-                        f"{CHECKPOINT_VERSION})")
+    if not isinstance(doc, dict) or doc.get("kind") != "twmr-mj tune checkpoint":
+        raise TuneError(f"--resume: {path} is not a twmr-mj tune checkpoint")
+    if doc.get("version") != CHECKPOINT_VERSION:
+        raise TuneError(f"--resume: checkpoint {path} has format version "
+                        f"{doc.get('version')!r}, this twmr-mj reads {CHECKPOINT_VERSION}; "
+                        "start without --resume to overwrite it")
+    body = {k: v for k, v in doc.items() if k != "digest"}
+    if doc.get("digest") != _digest(body):
+        raise TuneError(f"--resume: checkpoint {path} is damaged (its content does not match "
+                        "its digest); start without --resume to overwrite it")
     mine = config.fingerprint()
     theirs = doc.get("fingerprint", {})
     for key, value in mine.items():
@@ -272,7 +297,20 @@ def _read_checkpoint(path: Path, config: TuneConfig) -> dict[str, Any]:
             shown = value if key != "scenarios" else "the scenarios' contents"
             raise TuneError(f"--resume: checkpoint {path} was made with different {key} "
                             f"(now {shown}); start without --resume to overwrite it")
+    if doc.get("code") != code:
+        raise TuneError(f"--resume: checkpoint {path} was made by other simulation code "
+                        f"(source hash {doc.get('code')}, now {code}): its costs would not "
+                        "match; start without --resume to overwrite it")
     return doc
+
+
+def check_checkpoint(path: Path, config: TuneConfig) -> None:
+    """Refuse a checkpoint ``--resume`` could not continue from, before any worker starts.
+
+    Raises:
+        TuneError: missing, damaged, cut off, or made with other settings or code.
+    """
+    _read_checkpoint(path, config, source_hash())
 
 
 def _write_json_atomic(path: Path, doc: Any) -> None:
@@ -310,6 +348,7 @@ class _Tuner:
     def __init__(self, config: TuneConfig, checkpoint: Path | None, resume: bool) -> None:
         self.config = config
         self.checkpoint = checkpoint
+        self.code = source_hash() if checkpoint is not None else ""
         self.elapsed_before = 0.0
         self.runs = 0
         self.default_cost = math.nan
@@ -319,16 +358,18 @@ class _Tuner:
         if resume:
             if checkpoint is None:
                 raise TuneError("--resume: no checkpoint file given")
-            doc = _read_checkpoint(checkpoint, config)
+            doc = _read_checkpoint(checkpoint, config, self.code)
             try:
                 self.pso = PSO.from_state_dict(doc["pso"])
-            except PSOError as exc:
-                raise TuneError(f"--resume: {checkpoint}: {exc}") from None
-            self.elapsed_before = float(doc["elapsed"])
-            self.runs = int(doc["runs"])
-            self.default_cost = float(doc["default_cost"])
-            self.default_breakdown = {k: float(v) for k, v in doc["default_breakdown"].items()}
-            self.best_breakdown = {k: float(v) for k, v in doc["best_breakdown"].items()}
+                self.elapsed_before = float(doc["elapsed"])
+                self.runs = int(doc["runs"])
+                self.default_cost = float(doc["default_cost"])
+                self.default_breakdown = {k: float(v)
+                                          for k, v in doc["default_breakdown"].items()}
+                self.best_breakdown = {k: float(v) for k, v in doc["best_breakdown"].items()}
+            except (PSOError, KeyError, TypeError, ValueError, AttributeError) as exc:
+                raise TuneError(f"--resume: checkpoint {checkpoint} is not a whole checkpoint "
+                                f"({type(exc).__name__}: {exc})") from None
         else:
             initial = vec.to_search(config.initial_gains())[None, :] \
                 if config.start_from_current else None
@@ -363,12 +404,14 @@ class _Tuner:
             p = int(np.argmin(np.where(np.isnan(per_particle), np.inf, per_particle)))
             self.best_breakdown = dict(zip(names, costs[p].tolist(), strict=True))
         if self.checkpoint is not None:
-            _write_json_atomic(self.checkpoint, {
+            body = json.loads(json.dumps({
                 "version": CHECKPOINT_VERSION, "kind": "twmr-mj tune checkpoint",
-                "fingerprint": config.fingerprint(), "pso": pso.state_dict(),
+                "fingerprint": config.fingerprint(), "code": self.code,
+                "pso": pso.state_dict(),
                 "elapsed": self.elapsed_before + elapsed, "runs": self.runs,
                 "default_cost": self.default_cost, "default_breakdown": self.default_breakdown,
-                "best_breakdown": self.best_breakdown})
+                "best_breakdown": self.best_breakdown}))
+            _write_json_atomic(self.checkpoint, {**body, "digest": _digest(body)})
 
     def result(self, elapsed: float) -> TuneResult:
         vec = self.config.vector
@@ -492,6 +535,7 @@ def write_outputs(result: TuneResult, out: Path, command: str = "") -> list[Path
         "elapsed_s": round(result.elapsed, 1), "best_cost": result.best_cost,
         "default_cost": result.default_cost, "source_hash": source_hash(),
         "bounds": {k: v for k, v in s["bounds"].items()},
+        gains_mod.DIGEST_KEY: gains_mod.gains_digest(result.gains),
     }
     if command:
         tuning["command"] = command
