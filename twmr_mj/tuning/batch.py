@@ -44,11 +44,15 @@ from twmr_mj.params import RobotParams
 
 __all__ = [
     "ENGINES",
+    "LOST_REASON",
+    "RETRIES",
     "BatchError",
     "ExecutorHandle",
     "ProgressLine",
     "RunOutcome",
     "RunTask",
+    "WorkerLost",
+    "lost_outcome",
     "map_outcomes",
     "map_runs",
     "open_executor",
@@ -61,12 +65,12 @@ ENGINES = ("auto", "batch", "pool")
 ``mujoco.batch`` (``twmr_mj.lockstep``), one chunk per worker task; ``pool``: one run per worker
 task on the scalar loop (``loop.run``); ``auto`` (default): whichever is faster for the batch's
 size (:data:`AUTO_MIN_PER_WORKER`). All give the same outcomes (tests/test_lockstep_*)."""
-AUTO_MIN_PER_WORKER = 64
+AUTO_MIN_PER_WORKER = 8
 """``engine="auto"`` takes the batch engine when every worker gets at least this many runs, else
-the pool. Measured (tools/bench_batch.py --end-to-end, 2 workers): a 30-particle PSO iteration
-(15 runs per worker) took 2.8x the physics floor on the batch engine, where a chunk's setup and
-the Python step shared by few robots dominate; the study's 2,040 runs (255 per chunk) ran at
-about 1.3x bare mj_step per robot-step."""
+the pool. Measured with the compiled step (tools/bench_batch.py, 2 workers): a 30-particle PSO
+iteration (15 runs per worker) costs 1.45x the physics floor in CPU time on the batch engine
+against about 2.3x on the pool; a compiled call costs about one bare mj_step, so the
+batch engine pays from a handful of robots per chunk on (a chunk's setup is about 25 ms)."""
 MAX_CHUNK = 256
 """Runs per chunk on the batch engine at most (the engine's cost per robot-step is flat from
 about 128 simulations on, tools/bench_batch.py; smaller chunks keep every worker busy and a
@@ -257,17 +261,10 @@ def _steps(task: RunTask) -> float:
 
 def auto_engine(tasks: Sequence[RunTask], workers: int) -> str:
     """The faster engine for these tasks (measured, :data:`AUTO_MIN_PER_WORKER`): ``batch`` when
-    every worker gets at least AUTO_MIN_PER_WORKER runs and the runs share their plants (a
-    distinct plant costs the batch engine a model compile and per-simulation fields: the
-    1,000-draw sweep, a plant per run, ran at 2.75x its physics floor on it), else ``pool``."""
-    import json
-
-    n = len(tasks)
-    if n < AUTO_MIN_PER_WORKER * workers:
-        return "pool"
-    plants = {json.dumps([t.scenario.get("plant_change", {}), repr(t.plant_params)],
-                         sort_keys=True) for t in tasks}
-    return "batch" if len(plants) * AUTO_MIN_PER_WORKER <= n else "pool"
+    every worker gets at least AUTO_MIN_PER_WORKER runs, else ``pool``. A plant per run (a
+    sweep's draws) costs the batch engine one model compile per plant (about 25 ms against the
+    seconds a run simulates), no longer a reason for the pool."""
+    return "batch" if len(tasks) >= AUTO_MIN_PER_WORKER * workers else "pool"
 
 
 def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask], *,
@@ -288,7 +285,8 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
     if engine == "auto":
         engine = auto_engine(tasks, workers)
     if engine == "pool":
-        return map_runs(handle, run_task, tasks, on_result=on_result)
+        return map_runs(handle, run_task, tasks, on_result=on_result,
+                        on_lost=lambda _, t: lost_outcome(t))
     scalar = [i for i, t in enumerate(tasks) if not _builtin_controller(t)]
     if scalar:
         return _split_map(handle, tasks, scalar, on_result, max_chunk)
@@ -298,17 +296,48 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
     spans = weighted_chunks([_steps(tasks[i]) for i in order], workers, max_chunk)
     parts = [[tasks[i] for i in order[a:b]] for a, b in spans]
 
+    lost: list[int] = []
+
     def chunk_done(j: int, outs: list[RunOutcome]) -> None:
-        if on_result is not None:
+        if on_result is not None and j not in lost:
             for i, out in zip(order[spans[j][0]:spans[j][1]], outs, strict=True):
                 on_result(i, out)
 
-    done = map_runs(handle, run_chunk, parts, window=max(2, 2 * workers), on_result=chunk_done)
+    def chunk_lost(j: int, _: list[RunTask]) -> list[RunOutcome]:
+        lost.append(j)
+        return []
+
+    done = map_runs(handle, run_chunk, parts, window=max(2, 2 * workers), on_result=chunk_done,
+                    on_lost=chunk_lost)
     results: list[RunOutcome | None] = [None] * len(tasks)
-    for (a, b), outs in zip(spans, done, strict=True):
-        for i, out in zip(order[a:b], outs, strict=True):
+    for j, ((a, b), outs) in enumerate(zip(spans, done, strict=True)):
+        if j not in lost:
+            for i, out in zip(order[a:b], outs, strict=True):
+                results[i] = out
+    if lost:  # a chunk that kills its worker: its runs one by one, to find the culprit
+        index = [i for j in sorted(lost) for i in order[spans[j][0]:spans[j][1]]]
+        callback = on_result
+        alone = map_runs(handle, run_task, [tasks[i] for i in index],
+                         on_result=None if callback is None else
+                         (lambda k, out: callback(index[k], out)),
+                         on_lost=lambda _, t: lost_outcome(t))
+        for i, out in zip(index, alone, strict=True):
             results[i] = out
     return [r for r in results if r is not None]
+
+
+LOST_REASON = "its worker died on every attempt"
+
+
+def lost_outcome(task: RunTask) -> RunOutcome:
+    """The outcome of a run given up after its worker died on every attempt
+    (:func:`map_runs`): stopped at t = 0 with no metrics, so the tuner charges it as a run
+    that diverged at once and a sweep counts it as stopped, with ``reason`` saying why."""
+    sc = task.scenario
+    return RunOutcome(metrics={}, completed=False, t_stop=0.0,
+                      duration=float(sc.get("duration", 0.0)),
+                      max_error_bound=float(sc.get("limits", {}).get("max_error", 0.0)),
+                      reason=LOST_REASON, tag=task.tag)
 
 
 def _builtin_controller(task: RunTask) -> bool:
@@ -334,7 +363,7 @@ def _split_map(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
 
     results: list[RunOutcome | None] = [None] * len(tasks)
     parts = [(scalar, map_runs(handle, run_task, [tasks[i] for i in scalar],
-                               on_result=renumber(scalar)))]
+                               on_result=renumber(scalar), on_lost=lambda _, t: lost_outcome(t)))]
     if batched:
         parts.append((batched, map_outcomes(handle, [tasks[i] for i in batched], engine="batch",
                                             on_result=renumber(batched), max_chunk=max_chunk)))
@@ -375,6 +404,20 @@ class ExecutorHandle:
     workers: int
     description: str
     _client: Any = None
+    _respawn: Callable[[], cf.Executor] | None = None
+
+    @property
+    def can_renew(self) -> bool:
+        """A fresh executor can replace a broken one (a process pool of ``open_executor``)."""
+        return self._respawn is not None
+
+    def renew(self) -> cf.Executor:
+        """Replace a broken process pool with a fresh one of the same size; returns it."""
+        if self._respawn is None:
+            raise BatchError(f"{self.description}: cannot be renewed")
+        self.executor.shutdown(wait=True, cancel_futures=True)
+        self.executor = self._respawn()
+        return self.executor
 
     def close(self, cancel: bool = False) -> None:
         """Shut the executor down (``cancel``: drop queued work first), then the client."""
@@ -462,33 +505,75 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
     n = check_workers(workers)
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch", "twmr_mj.lockstep"])
-    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
-    return ExecutorHandle(pool, n, f"process pool ({n} worker{'s' if n > 1 else ''})")
+
+    def make() -> cf.Executor:
+        return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
+
+    return ExecutorHandle(make(), n, f"process pool ({n} worker{'s' if n > 1 else ''})",
+                          _respawn=make)
+
+
+RETRIES = 2
+"""Times a task whose worker died is run again (on a fresh pool) before it is given up."""
+
+
+class WorkerLost(BatchError):
+    """Tasks that killed their worker on every attempt (``map_runs`` without ``on_lost``)."""
+
+
+def _lost_to_a_dead_worker(fut: cf.Future[Any]) -> bool:
+    exc = fut.exception()
+    return isinstance(exc, cf.BrokenExecutor) or type(exc).__name__ == "KilledWorker"
 
 
 def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: Iterable[T],
              *, window: int | None = None,
-             on_result: Callable[[int, R], None] | None = None) -> list[R]:
+             on_result: Callable[[int, R], None] | None = None,
+             retries: int = RETRIES,
+             on_lost: Callable[[int, T], R] | None = None,
+             report: Callable[[str], None] | None = None) -> list[R]:
     """``[fn(item) for item in items]`` on the executor, results in item order.
 
+    A worker that dies (SIGKILL, out of memory, a crash in C) breaks a process pool and every
+    task in flight on it. Those tasks are run again on a fresh pool, one at a time so that a
+    task that kills its worker is told apart from the ones that were only beside it; a task
+    lost ``retries + 1`` times (once beside others, then alone) is given up: its result is
+    ``on_lost(index, item)``, or, without ``on_lost``, :class:`WorkerLost` is raised once
+    every other task has finished. Runs are pure, so a retried run gives the result it would
+    have given. What was retried is said in one line (``report``, default stderr). On Dask,
+    whose scheduler reruns a lost worker's tasks itself, a ``KilledWorker`` (a task that
+    killed workers its allowed number of times) is given up the same way.
+
     Args:
-        handle: an :class:`ExecutorHandle` or any ``Executor``.
+        handle: an :class:`ExecutorHandle` or any ``Executor`` (only a handle from
+            :func:`open_executor` can be renewed after a worker died; with any other a
+            broken pool is raised as before).
         fn: a picklable function of one item.
         items: the inputs (consumed lazily).
         window: futures in flight at most (default: 4 per worker, at least 8).
         on_result: called as ``on_result(index, result)`` in the main thread as runs finish.
+        retries: runs again of a task whose worker died, before it is given up.
+        on_lost: the result of a task given up (None: raise :class:`WorkerLost`).
+        report: where the retry line goes (default: ``twmr-mj: ...`` on stderr).
 
     Raises:
         KeyboardInterrupt: Ctrl-C: futures not started are cancelled first; the runs in flight
             are left to finish and their results dropped.
+        WorkerLost: tasks given up, without ``on_lost``.
         Exception: the first exception a run raised (the rest are cancelled).
     """
+    from collections import deque
+
     executor = handle.executor if isinstance(handle, ExecutorHandle) else handle
     workers = handle.workers if isinstance(handle, ExecutorHandle) else default_workers()
     limit = window if window is not None else max(8, 4 * workers)
     it = iter(enumerate(items))
     results: dict[int, R] = {}
-    pending: dict[cf.Future[R], int] = {}
+    pending: dict[cf.Future[R], tuple[int, T]] = {}
+    suspects: deque[tuple[int, T]] = deque()
+    losses: dict[int, int] = {}
+    given_up: list[int] = []
+    crashes = 0
 
     def fill() -> None:
         while len(pending) < limit:
@@ -496,24 +581,90 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
                 i, item = next(it)
             except StopIteration:
                 return
-            pending[executor.submit(fn, item)] = i
+            pending[executor.submit(fn, item)] = (i, item)
+
+    def record(i: int, res: R) -> None:
+        results[i] = res
+        if on_result is not None:
+            on_result(i, res)
+
+    def renew(exc: BaseException | None) -> cf.Executor:
+        nonlocal crashes
+        crashes += 1
+        if not isinstance(handle, ExecutorHandle) or not handle.can_renew:
+            if exc is not None:
+                raise exc
+            return executor
+        return handle.renew()
+
+    def lost(i: int, item: T, *, front: bool = False, final: bool = False) -> None:
+        losses[i] = losses.get(i, 0) + 1
+        if losses[i] <= retries and not final:
+            if front:
+                suspects.appendleft((i, item))
+            else:
+                suspects.append((i, item))
+            return
+        given_up.append(i)
+        if on_lost is not None:
+            record(i, on_lost(i, item))
 
     try:
         fill()
-        while pending:
+        while pending or suspects:
+            if suspects:  # alone on the pool: a death now is this task's
+                i, item = suspects.popleft()
+                fut = executor.submit(fn, item)
+                cf.wait([fut])
+                if _lost_to_a_dead_worker(fut):
+                    executor = renew(fut.exception())
+                    lost(i, item, front=True)
+                else:
+                    record(i, fut.result())
+                if not suspects:
+                    fill()
+                continue
             done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+            dead = [f for f in done if _lost_to_a_dead_worker(f)]
+            if dead and isinstance(executor, cf.ProcessPoolExecutor):
+                cf.wait(list(pending))  # a broken pool fails all the others at once
+                for fut in sorted(pending, key=lambda f: pending[f][0]):
+                    i, item = pending[fut]
+                    if _lost_to_a_dead_worker(fut):
+                        lost(i, item)
+                    else:
+                        record(i, fut.result())
+                pending.clear()
+                executor = renew(dead[0].exception())
+                continue
             for fut in done:
-                i = pending.pop(fut)
-                res = fut.result()
-                results[i] = res
-                if on_result is not None:
-                    on_result(i, res)
+                i, item = pending.pop(fut)
+                if fut in dead:  # Dask: its scheduler already reran it on other workers
+                    crashes += 1
+                    lost(i, item, final=True)
+                else:
+                    record(i, fut.result())
             fill()
     except BaseException:
         for fut in pending:
             fut.cancel()
         raise
+    if losses:
+        ok = sum(1 for i in losses if i not in given_up)
+        line = (f"twmr-mj: {crashes} worker crash(es) during the batch: {len(losses)} task(s) "
+                f"run again on a fresh pool, {ok} recovered")
+        if given_up:
+            line += (f", {len(given_up)} given up after {retries + 1} attempts (task(s) "
+                     f"{', '.join(f'#{i}' for i in sorted(given_up))} kill their worker)")
+        (report or _stderr_line)(line)
+    if given_up and on_lost is None:
+        raise WorkerLost(f"task(s) {', '.join(f'#{i}' for i in sorted(given_up))} killed their "
+                         f"worker on each of {retries + 1} attempts")
     return [results[i] for i in range(len(results))]
+
+
+def _stderr_line(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 # ---- progress ------------------------------------------------------------------------------

@@ -1,0 +1,95 @@
+"""A worker that dies mid-batch (issue 15, item 1): the batch finishes with every run's result,
+identical to an undisturbed batch, and says what was run again; a run that kills its worker
+every time is given up after ``batch.RETRIES`` retries and the rest complete.
+
+The deaths are real: SIGKILL to one process of a local pool (from the progress callback, so
+at a known point of the batch), and a task function that ends its worker with ``os._exit``
+for one tag (this module is importable in the workers: pytest puts tests/ on sys.path and the
+forkserver inherits it).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+from typing import Any
+
+import pytest
+
+from twmr_mj.tuning import batch, sweep
+
+POISON = ("bfsmc", 4)
+
+
+def _tasks(n: int = 6) -> list[batch.RunTask]:
+    from twmr_mj import scenario
+
+    base = scenario.load("circle", ["duration=0.3"]).as_dict()
+    return sweep.prepare_tasks(sweep.bases_for(base, ["bsmc", "bfsmc"]), sweep.make_draws(n, 3))
+
+
+def _same(a: batch.RunOutcome, b: batch.RunOutcome) -> bool:
+    """Bit for bit (repr: exact for floats, and nan equals nan)."""
+    return repr((a.tag, a.metrics, a.completed, a.t_stop, a.reason, a.counts)) == repr(
+        (b.tag, b.metrics, b.completed, b.t_stop, b.reason, b.counts))
+
+
+def _poison_or_run(task: batch.RunTask) -> batch.RunOutcome:
+    if task.tag == POISON:
+        os._exit(3)  # a crash in C, an OOM kill: the worker is gone without a word
+    return batch.run_task(task)
+
+
+@pytest.fixture(scope="module")
+def reference() -> tuple[list[batch.RunTask], list[batch.RunOutcome]]:
+    tasks = _tasks()
+    return tasks, [batch.run_task(t) for t in tasks]
+
+
+@pytest.fixture(scope="module")
+def pool() -> Any:
+    with batch.open_executor(2) as handle:
+        yield handle
+
+
+@pytest.mark.parametrize("engine", ["pool", "batch"])
+def test_a_worker_killed_mid_batch_changes_no_result(
+        engine: str, reference: Any, pool: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    tasks, expect = reference
+    killed: list[int] = []
+    seen: list[int] = []
+
+    def on_result(i: int, out: batch.RunOutcome) -> None:
+        seen.append(i)
+        if len(seen) == 2 and not killed:  # the second run is back: kill its worker
+            killed.append(out.worker)
+            os.kill(out.worker, signal.SIGKILL)
+
+    outs = batch.map_outcomes(pool, tasks, engine=engine, on_result=on_result, max_chunk=2)
+    err = capsys.readouterr().err
+    assert killed
+    assert len(outs) == len(tasks) and all(_same(a, b) for a, b in zip(outs, expect,
+                                                                          strict=True))
+    assert sorted(seen) == list(range(len(tasks)))  # every run reported once
+    lines = [x for x in err.splitlines() if "worker crash" in x]
+    assert len(lines) == 1 and "recovered" in lines[0] and "given up" not in lines[0], err
+    # the batch ran on a fresh pool: it still works
+    assert _same(batch.map_outcomes(pool, tasks[:1], engine="pool")[0], expect[0])
+
+
+def test_a_run_that_kills_its_worker_every_time_is_given_up(
+        reference: Any, pool: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    tasks, expect = reference
+    assert any(t.tag == POISON for t in tasks)
+    outs = batch.map_runs(pool, _poison_or_run, tasks, on_lost=lambda _, t: batch.lost_outcome(t))
+    err = capsys.readouterr().err
+    for task, out, ref in zip(tasks, outs, expect, strict=True):
+        if task.tag == POISON:
+            assert not out.completed and out.reason == batch.LOST_REASON and out.tag == POISON
+        else:
+            assert _same(out, ref)
+    lines = [x for x in err.splitlines() if "worker crash" in x]
+    assert len(lines) == 1 and f"given up after {batch.RETRIES + 1} attempts" in lines[0], err
+    # without on_lost: the others finish, then WorkerLost names the task
+    with pytest.raises(batch.WorkerLost, match="killed their worker"):
+        batch.map_runs(pool, _poison_or_run, tasks, report=lambda _: None)
