@@ -230,8 +230,11 @@ def test_auto_engine_picks_by_batch_size(monkeypatch: pytest.MonkeyPatch) -> Non
     assert used[-1] is batch.run_chunk
 
 
-def test_auto_engine_keeps_per_run_plants_on_the_pool() -> None:
-    """A sweep draws a plant per run: auto sends it to the pool; shared plants to the batch."""
+def test_auto_engine_counts_runs_not_plants() -> None:
+    """A sweep draws a plant per run: one compile per plant is cheap beside the run, so auto
+    picks the engine by the runs per worker alone (the kernels' compiled step)."""
+    from twmr_mj import commands
+
     base = scenario.load("circle", ["duration=0.1"]).as_dict()
     n = 2 * batch.AUTO_MIN_PER_WORKER
     shared = [batch.RunTask(base, None, i) for i in range(n)]
@@ -241,5 +244,11 @@ def test_auto_engine_keeps_per_run_plants_on_the_pool() -> None:
         d = dict(base)
         d["plant_change"] = {"m": 10.0 + 0.01 * i}
         per_run.append(batch.RunTask(d, None, i))
-    assert batch.auto_engine(per_run, 2) == "pool"
+    assert batch.auto_engine(per_run, 2) == "batch"
     assert batch.auto_engine(shared[: n - 1], 2) == "pool"
+    assert batch.auto_engine(shared, 3) == "pool"
+    # the help text names the threshold
+    helps = [(Path(commands.__file__).parent / f"{m}.py").read_text(encoding="utf-8")
+             for m in ("batching", "study", "reproduce")]
+    assert all(f"batch from {batch.AUTO_MIN_PER_WORKER} runs" in h for h in helps)
+

@@ -13,10 +13,11 @@ relative to bare mj_step (issue 11's target: <= 1.3 at nsim >= 128 on one core).
 30 s) and a 1,000-draw Monte Carlo sweep of the spiral (both controllers, 2,000 runs), each on
 the batch engine and on the per-run process pool (``--phases`` picks), each as a ratio to the
 physics floor (its runs' steps of bare mj_step over 2 cores) measured around it: in wall time,
-and in CPU time (this process and its workers), which another process's load on a shared
-machine does not inflate; CPU time / 2 is the wall time on 2 idle cores. Targets (issue 11):
-tune <= 100 s, sweep <= 180 s. ``--memory`` runs 10,000 short runs through the
-engine in chunks and prints the process's resident memory every 1,000 runs.
+and in CPU time (this process and its workers, read with psutil), which another process's load
+on a shared machine does not inflate (contention for caches still does, a little). Targets
+(issue 11) as ratios to the floor: tune 100 s / 72 s = 1.39x, sweep 180 s / 159 s = 1.13x.
+``--memory`` runs 10,000 short runs through the engine in chunks and prints the process's
+resident memory every 1,000 runs.
 """
 
 from __future__ import annotations
@@ -38,6 +39,11 @@ from twmr_mj.lockstep import run_batch
 from twmr_mj.plant import Plant
 
 PHASES = ("tune-batch", "tune-pool", "sweep-batch", "sweep-pool")
+TUNE_TARGET = 100 / 72
+"""Issue 11: the 30 x 30 tune in 100 s where its physics floor is 72 s (2 cores, 5.3 us per
+mj_step): 1.39x the floor. A ratio holds on a shared machine; an absolute time does not."""
+SWEEP_TARGET = 180 / (2000 * 30_000 * 5.3e-6 / 2)
+"""The 1,000-draw spiral sweep (2,000 runs of 30 s) in 180 s: 1.13x its 159 s floor."""
 
 
 def bare_mj_step(steps: int) -> float:
@@ -105,10 +111,24 @@ def memory(n_runs: int = 10_000, chunk: int = 256) -> None:
 
 
 def _cpu() -> float:
-    """CPU seconds used so far by this process and its reaped children (the pool's workers)."""
+    """CPU seconds used so far by this process."""
     me = resource.getrusage(resource.RUSAGE_SELF)
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+    return me.ru_utime + me.ru_stime
+
+
+def _workers_cpu() -> float:
+    """CPU seconds used so far by this process's descendants (the forkserver and the pool's
+    workers, which are the forkserver's children, not ours: read them before the pool closes)."""
+    import psutil  # in the test extra
+
+    total = 0.0
+    for p in psutil.Process().children(recursive=True):
+        try:
+            t = p.cpu_times()
+        except psutil.NoSuchProcess:
+            continue
+        total += t.user + t.system
+    return total
 
 
 def _mj_cpu(steps: int = 20_000) -> tuple[float, float]:
@@ -124,24 +144,24 @@ def _mj_cpu(steps: int = 20_000) -> tuple[float, float]:
 
 
 def _phase(label: str, robot_steps: float, workers: int, target: float,
-           fn: Callable[[], Any]) -> tuple[float, float]:
-    """Run fn; print its wall and CPU time against the physics floor of robot_steps bare
+           fn: Callable[[], float]) -> tuple[float, float]:
+    """Run fn (it returns its workers' CPU seconds); print its wall and CPU time against the
+    physics floor of robot_steps bare
     mj_steps, with mj_step timed just before and after (a shared machine's load changes by the
     minute: the wall ratio uses the floor measured around the phase, the CPU ratio counts
     only the work done, which other processes' load does not inflate)."""
     w_before, c_before = _mj_cpu()
-    cpu0, t0 = _cpu(), time.perf_counter()
-    fn()
-    wall, cpu = time.perf_counter() - t0, _cpu() - cpu0
+    cpu0, kids0, t0 = _cpu(), _workers_cpu(), time.perf_counter()
+    kids = fn()
+    wall, cpu = time.perf_counter() - t0, _cpu() - cpu0 + kids - kids0
     w_after, c_after = _mj_cpu()
     floor_wall = robot_steps * (w_before + w_after) / 2 / workers
     floor_cpu = robot_steps * (c_before + c_after) / 2
-    idle_wall = cpu / workers  # what the wall time is on an otherwise idle machine
+    ratio = cpu / floor_cpu
     print(f"{label}: wall {wall:7.1f} s = {wall / floor_wall:.2f}x its floor {floor_wall:.1f} s; "
-          f"CPU {cpu:7.1f} s = {cpu / floor_cpu:.2f}x the floor's {floor_cpu:.1f} CPU s; "
-          f"on 2 idle cores ~{idle_wall:.0f} s (target <= {target:.0f} s: "
-          f"{'PASS' if idle_wall <= target else 'FAIL'}); mj_step {w_before * 1e6:.2f}/"
-          f"{w_after * 1e6:.2f} us wall before/after")
+          f"CPU {cpu:7.1f} s = {ratio:.2f}x the floor's {floor_cpu:.1f} CPU s (target "
+          f"<= {target:.2f}x: {'PASS' if ratio <= target else 'FAIL'}); mj_step "
+          f"{w_before * 1e6:.2f}/{w_after * 1e6:.2f} us wall before/after")
     return wall, cpu
 
 
@@ -158,27 +178,30 @@ def end_to_end(phases: Sequence[str], workers: int = 2) -> None:
             continue
         config = tune.TuneConfig((base,), vec, particles=30, iterations=30, seed=0)
 
-        def run_tune(engine_name: str = engine_name, config: Any = config) -> None:
+        def run_tune(engine_name: str = engine_name, config: Any = config) -> float:
             with batch.open_executor(workers) as handle, tempfile.TemporaryDirectory() as tmp:
                 res = tune.tune(config, handle, checkpoint=Path(tmp) / "ck.json",
                                 engine=engine_name)
+                kids = _workers_cpu()
             print(f"  best cost {res.best_cost:.6g}")
+            return kids
 
         _, cpus[f"tune-{engine_name}"] = _phase(f"tune 30 x 30 on {engine_name:>5}",
-                                                900 * 30_000, workers, 100, run_tune)
+                                                900 * 30_000, workers, TUNE_TARGET, run_tune)
     spiral = scenario.load("spiral").as_dict()
     bases = sweep.bases_for(spiral, ["bsmc", "bfsmc"])
     for engine_name in ("batch", "pool"):
         if f"sweep-{engine_name}" not in phases:
             continue
 
-        def run_sweep(engine_name: str = engine_name) -> None:
+        def run_sweep(engine_name: str = engine_name) -> float:
             with batch.open_executor(workers) as handle:
                 sweep.run_sweep(bases, 1000, 0, handle, engine=engine_name)
+                return _workers_cpu()
 
         _, cpus[f"sweep-{engine_name}"] = _phase(
             f"sweep spiral -n 1000 (2,000 runs) on {engine_name:>5}",
-            2000 * round(spiral["duration"] / 0.001), workers, 180, run_sweep)
+            2000 * round(spiral["duration"] / 0.001), workers, SWEEP_TARGET, run_sweep)
     for kind in ("tune", "sweep"):
         if f"{kind}-batch" in cpus and f"{kind}-pool" in cpus:
             print(f"{kind}: batch engine / pool (CPU): "

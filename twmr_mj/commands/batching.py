@@ -45,7 +45,7 @@ def add_batch_options(p: argparse.ArgumentParser) -> None:
                    help="run on this Dask scheduler instead of a local process pool")
     p.add_argument("--engine", choices=("auto", "batch", "pool"), default="auto",
                    help="batch: each worker steps a chunk of runs in lockstep on mujoco.batch; "
-                        "pool: one run per worker task; auto (default): batch from 64 runs "
+                        "pool: one run per worker task; auto (default): batch from 8 runs "
                         "per worker on (same numbers either way)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_search_option(p)

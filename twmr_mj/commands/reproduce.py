@@ -26,7 +26,7 @@ def add_parser(sub: Any) -> None:
     rep.add_argument("--seeds", type=int, help="noise seeds per offset (default 5)")
     rep.add_argument("--engine", choices=("auto", "batch", "pool"), default="auto",
                      help="batch: lockstep chunks on mujoco.batch; pool: one run per task; auto "
-                          "(default): batch from 64 runs per worker on (same numbers)")
+                          "(default): batch from 8 runs per worker on (same numbers)")
     rep.add_argument("--quick", action="store_true",
                      help="smoke test: 4 s runs, 2 offsets x 2 seeds")
     rep.set_defaults(func=run)

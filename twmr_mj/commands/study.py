@@ -43,7 +43,7 @@ def add_parser(sub: Any) -> None:
                          "with those gains (about an hour on 2 cores; --quick: a minute)")
     st.add_argument("--engine", choices=("auto", "batch", "pool"), default="auto",
                     help="batch: chunks of alike runs stepped in lockstep on mujoco.batch; "
-                         "pool: one run per worker task; auto (default): batch from 64 runs "
+                         "pool: one run per worker task; auto (default): batch from 8 runs "
                          "per worker on (same outcomes)")
     st.add_argument("--quick", action="store_true",
                     help="smoke test: 4 s runs, 2 offsets x 2 seeds, small Pareto and "
