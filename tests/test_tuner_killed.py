@@ -7,7 +7,8 @@ after the write but before its fsync and rename, right after the rename, and by 
 outside at a random moment after the first iteration line. The kills inside the write come
 from a wrapper that patches the child's ``twmr_mj.atomic`` (test only: the product has no
 hook). Every child is started in its own session and its whole group is killed in
-``finally``.
+``finally``. The pool's worker and forkserver must be gone within 10 s of the tuner's death
+(``batch._worker_init``: an orphaned worker exits).
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def _run(cwd: Path, *extra: str, kill: str | None = None, kill_after: float | No
     try:
         if kill_after is None:
             proc.wait(timeout=60)
-            _kill_group(proc.pid)  # a killed tuner's worker holds the pipes open
+            assert _group_gone(proc.pid, 10.0), "a tuner's workers outlived it"
             out, err = proc.communicate(timeout=30)
             return proc.returncode, out, err
         assert proc.stderr is not None
@@ -104,14 +105,25 @@ def _run(cwd: Path, *extra: str, kill: str | None = None, kill_after: float | No
                 break
         assert any(x.startswith("iteration ") for x in lines), lines
         time.sleep(kill_after)
-        os.kill(proc.pid, signal.SIGKILL)
+        os.kill(proc.pid, signal.SIGKILL)  # the tuner alone, as the OOM killer would
         proc.wait(timeout=30)
-        _kill_group(proc.pid)
+        assert _group_gone(proc.pid, 10.0), "the killed tuner's workers outlived it"
         out, err = proc.communicate(timeout=30)
         return proc.returncode, out, "".join(lines) + err
     finally:
         _kill_group(proc.pid)
         proc.wait(timeout=10)
+
+
+def _group_gone(pgid: int, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.05)
+    return False
 
 
 def _kill_group(pgid: int) -> None:

@@ -385,9 +385,36 @@ def _group_key(task: RunTask) -> tuple[str, ...]:
 
 
 # ---- executors -----------------------------------------------------------------------------
-def _worker_init() -> None:
-    """Process-pool worker start: leave Ctrl-C to the main process."""
+ORPHAN_POLL = 0.5
+"""Seconds between a pool worker's checks that the process which opened the pool is alive."""
+
+
+def _worker_init(main_pid: int | None = None) -> None:
+    """Process-pool worker start: leave Ctrl-C to the main process, and exit when orphaned.
+
+    A main process killed with SIGKILL cannot shut its pool down, and its workers, which hold
+    both ends of their task queue, never see it go: measured, the worker of a SIGKILLed tune
+    sat idle for good and kept the forkserver and the resource tracker alive with it. A daemon
+    thread checks ``main_pid`` every :data:`ORPHAN_POLL` seconds and ends the worker once it
+    has gone (the forkserver and the tracker then exit by themselves).
+    """
+    import threading
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if main_pid is None:
+        return
+
+    def watch() -> None:
+        while True:
+            time.sleep(ORPHAN_POLL)
+            try:
+                os.kill(main_pid, 0)
+            except ProcessLookupError:
+                os._exit(0)
+            except PermissionError:  # pragma: no cover - the pid was reused by another user
+                os._exit(0)
+
+    threading.Thread(target=watch, name="twmr-mj-orphan-watch", daemon=True).start()
 
 
 @dataclass
@@ -507,7 +534,8 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
     ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch", "twmr_mj.lockstep"])
 
     def make() -> cf.Executor:
-        return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
+        return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init,
+                                      initargs=(os.getpid(),))
 
     return ExecutorHandle(make(), n, f"process pool ({n} worker{'s' if n > 1 else ''})",
                           _respawn=make)
