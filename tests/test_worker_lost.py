@@ -93,3 +93,56 @@ def test_a_run_that_kills_its_worker_every_time_is_given_up(
     # without on_lost: the others finish, then WorkerLost names the task
     with pytest.raises(batch.WorkerLost, match="killed their worker"):
         batch.map_runs(pool, _poison_or_run, tasks, report=lambda _: None)
+
+
+def test_a_worker_killed_mid_tune_changes_no_result(pool: Any,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    from twmr_mj import scenario
+    from twmr_mj.tuning import gains, tune
+
+    sc = scenario.load("circle", ['controller="bfsmc"', "duration=0.3"]).as_dict()
+    config = tune.TuneConfig((sc,), gains.gain_vector("bfsmc"), particles=4, iterations=3,
+                             seed=2)
+    straight = tune.tune(config, pool, engine="pool")
+    killed: list[int] = []
+
+    def progress(event: str, info: Any) -> None:
+        if event == "run" and info["iteration"] == 2 and not killed:
+            pid = next(iter(pool.executor._processes))  # one process of the pool
+            killed.append(pid)
+            os.kill(pid, signal.SIGKILL)
+
+    res = tune.tune(config, pool, engine="pool", progress=progress)
+    assert killed and "worker crash" in capsys.readouterr().err
+    assert res.gains == straight.gains and res.history == straight.history
+    assert res.best_cost == straight.best_cost and res.runs == straight.runs == 12
+
+
+@pytest.mark.slow
+def test_a_dask_worker_killed_mid_batch_and_a_poisoned_run(reference: Any,
+                                                            capsys: pytest.CaptureFixture[str]
+                                                            ) -> None:
+    """Dask reruns a dead worker's tasks itself (its nanny restarts the worker); a task that
+    kills every worker it lands on ends in KilledWorker, given up the same way."""
+    distributed = pytest.importorskip("distributed")
+    tasks, expect = reference
+    with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1,
+                                  processes=True, dashboard_address=None) as cluster, \
+            batch.open_executor(scheduler=cluster.scheduler_address) as handle:
+        pids = list(handle._client.run(os.getpid).values())
+        killed: list[int] = []
+
+        def on_result(_: int, out: batch.RunOutcome) -> None:
+            if not killed:
+                killed.append(out.worker)
+                os.kill(out.worker, signal.SIGKILL)
+
+        outs = batch.map_outcomes(handle, tasks, engine="pool", on_result=on_result)
+        assert killed and killed[0] in pids
+        assert all(_same(a, b) for a, b in zip(outs, expect, strict=True))
+        outs = batch.map_runs(handle, _poison_or_run, tasks,
+                              on_lost=lambda _, t: batch.lost_outcome(t))
+    for task, out, ref in zip(tasks, outs, expect, strict=True):
+        assert (out.reason == batch.LOST_REASON) if task.tag == POISON else _same(out, ref)
+    lines = [x for x in capsys.readouterr().err.splitlines() if "worker crash" in x]
+    assert lines and "given up" in lines[-1], lines
