@@ -180,3 +180,39 @@ def test_a_tuner_killed_anywhere_resumes_to_the_uninterrupted_result(tmp_path: P
     for key in ("gains", "history", "mean_history", "best_cost", "default_cost", "runs"):
         assert resumed[key] == straight[key], key
     assert len(kills) == 4
+
+
+def test_a_second_tune_on_the_same_checkpoint_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 15, item 4: one tune holds the checkpoint (and its outputs); a second is refused
+    in one line, the first is not disturbed, and a SIGKILL of the holder frees it."""
+    from twmr_mj import cli
+
+    argv = [a if a != str(ITERATIONS) else "200" for a in TUNE]
+    proc = subprocess.Popen([sys.executable, "-m", "twmr_mj.cli", *argv], cwd=tmp_path,
+                            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    out = str(tmp_path / "t_bfsmc.toml")
+    try:
+        assert proc.stderr is not None
+        for line in proc.stderr:  # readiness: the first iteration is checkpointed
+            if line.startswith("iteration "):
+                break
+        second = [*argv[:-1], out]
+        code = cli.main([*second, "--resume"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and "in use by another tune" in err[0], err
+        assert proc.poll() is None  # the first one runs on
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        assert _group_gone(proc.pid, 10.0)
+    finally:
+        _kill_group(proc.pid)
+        proc.wait(timeout=10)
+        proc.communicate(timeout=10)
+    ck = tmp_path / "t_bfsmc.checkpoint.json"
+    done = _whole(ck)
+    # the holder is dead: its lock went with it; resuming for as many iterations as it did
+    resumed = [*second[: second.index("--iterations") + 1], str(done),
+               *second[second.index("--iterations") + 2:], "--resume"]
+    assert cli.main(resumed) == 0

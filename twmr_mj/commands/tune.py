@@ -66,7 +66,9 @@ def _tune(args: argparse.Namespace) -> int:
         raise UsageError(f"--resume: no checkpoint at {paths['checkpoint']}")
     if args.resume:
         tune.check_checkpoint(paths["checkpoint"], config)  # one line before any worker
-    with open_batch_executor(args) as handle:
+    command = "twmr-mj tune " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["tune"] else ""
+    # one tune per checkpoint (and so per set of outputs): a second one is refused
+    with open_batch_executor(args) as handle, tune.CheckpointLock(paths["checkpoint"]):
         bar, progress = _progress(args, config, handle.description)
         try:
             result = tune.tune(config, handle, checkpoint=paths["checkpoint"],
@@ -77,8 +79,7 @@ def _tune(args: argparse.Namespace) -> int:
                   f"{paths['checkpoint']})", file=sys.stderr)
             raise
         bar.close()
-    command = "twmr-mj tune " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["tune"] else ""
-    written = tune.write_outputs(result, out, command)
+        written = tune.write_outputs(result, out, command)
     if args.json:
         print(dumps(result.summary()))
     else:

@@ -48,6 +48,7 @@ from twmr_mj.tuning.pso import PSO, PSOError
 
 __all__ = [
     "COSTS",
+    "CheckpointLock",
     "CostSpec",
     "TuneConfig",
     "TuneError",
@@ -311,6 +312,50 @@ def check_checkpoint(path: Path, config: TuneConfig) -> None:
         TuneError: missing, damaged, cut off, or made with other settings or code.
     """
     _read_checkpoint(path, config, source_hash())
+
+
+class CheckpointLock:
+    """An exclusive lock on a checkpoint (``.<name>.lock`` beside it, ``fcntl.flock``), held
+    for a whole tune: a second tune given the same checkpoint (and so the same outputs) is
+    refused at once instead of both writing it in turn. The kernel drops the lock when its
+    holder dies, even by SIGKILL, so a killed tune never leaves a stale lock behind (the
+    empty lock file stays).
+
+    Raises:
+        TuneError: on enter, when another live process holds the lock.
+    """
+
+    def __init__(self, checkpoint: Path) -> None:
+        self.path = checkpoint.with_name(f".{checkpoint.name}.lock")
+        self._fd: int | None = None
+
+    def __enter__(self) -> CheckpointLock:
+        import os
+
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return self
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise TuneError(f"checkpoint {self.path.with_name(self.path.name[1:-5])} is in use "
+                            f"by another tune (pid {holder}); wait for it or choose another "
+                            "--out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        import os
+
+        if self._fd is not None:
+            os.close(self._fd)  # releases the lock
+            self._fd = None
 
 
 def _write_json_atomic(path: Path, doc: Any) -> None:
