@@ -133,3 +133,47 @@ def test_viscous_friction_on_the_wheels() -> None:
     plant.step(500)
     k = 2 * p.wheel_damping / (p.m * p.R**2)
     assert _v_w(plant)[0] == pytest.approx(v0 * math.exp(-k * T), rel=1e-10)
+
+
+def test_arrays_have_mujocos_sizes() -> None:
+    """The robot's MJCF sizes: nq = 9, nv = 8, nu = 2 (mjNGAIN = mjNBIAS = 10), two bodies
+    with applied wrenches (world and chassis)."""
+    plant = AnalyticPlant(P)
+    assert plant.data.qpos.shape == (9,) and plant.data.qvel.shape == (8,)
+    assert plant.model.dof_frictionloss.shape == (8,)
+    assert plant.model.actuator_gainprm.shape == (2, 10)
+    assert plant.model.actuator_biasprm.shape == (2, 10)
+
+
+def test_steps_in_several_calls_continue_the_motion() -> None:
+    """Opposite torques, in two calls of 250 steps: phi_R = -phi_L = L^2 tau t^2 / (R^2 I),
+    and the time adds up."""
+    tau = 0.2
+    plant = _plant(0.3)
+    plant.data.qfrc_applied[6], plant.data.qfrc_applied[7] = tau, -tau
+    plant.step(250)
+    plant.step(250)
+    assert plant.data.time == pytest.approx(T)
+    phi = P.L**2 * tau * T**2 / (P.R**2 * P.I)
+    assert (plant.data.qpos[7], plant.data.qpos[8]) == pytest.approx((phi, -phi), rel=1e-10)
+    w = 2 * P.L * tau * T / (P.R * P.I)
+    assert plant.pose()[2] == pytest.approx(0.3 + w * T / 2, rel=1e-10)
+    assert (plant.data.qvel[6], plant.data.qvel[7]) == pytest.approx(
+        (w * P.L / P.R, -w * P.L / P.R), rel=1e-10)
+
+
+def test_coulomb_friction_at_a_low_wheel_speed() -> None:
+    """Below 1 rad/s too: m v_dot = -2 f / R until the wheels stop."""
+    f, v0 = 0.01, 0.03  # 0.4 rad/s
+    plant = _plant()
+    plant.set_wheel_friction(f, f)
+    plant.data.qvel[6] = plant.data.qvel[7] = v0 / P.R
+    plant.step(100)
+    assert _v_w(plant)[0] == pytest.approx(v0 - 2 * f * 0.1 / (P.m * P.R), rel=1e-9)
+
+
+def test_set_timestep() -> None:
+    plant = _plant()
+    plant.set_timestep(0.002)
+    plant.step(3)
+    assert plant.model.opt.timestep == 0.002 and plant.data.time == pytest.approx(0.006)

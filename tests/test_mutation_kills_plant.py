@@ -185,3 +185,16 @@ def test_build_model_copies_are_independent() -> None:
 
 def test_default_parameters() -> None:
     assert Plant().params == RobotParams()
+
+
+def test_heading_of_a_tilted_chassis(plant: Plant) -> None:
+    """Yaw th, then a roll phi about the body x axis: the heading read is th (ZYX angles)."""
+    plant.reset()
+    a = plant.root_qpos_adr
+    for th, phi in ((0.6, 0.3), (-2.0, -0.2)):
+        qz = np.array([math.cos(th / 2), 0, 0, math.sin(th / 2)])
+        qx = np.array([math.cos(phi / 2), math.sin(phi / 2), 0, 0])
+        q = np.empty(4)
+        mujoco.mju_mulQuat(q, qz, qx)
+        plant.data.qpos[a + 3:a + 7] = q
+        assert plant.pose()[2] == pytest.approx(th, abs=1e-12)
