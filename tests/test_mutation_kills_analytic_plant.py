@@ -177,3 +177,13 @@ def test_set_timestep() -> None:
     plant.set_timestep(0.002)
     plant.step(3)
     assert plant.model.opt.timestep == 0.002 and plant.data.time == pytest.approx(0.006)
+
+
+def test_defaults_start_at_the_origin_and_step_once() -> None:
+    plant = AnalyticPlant(P)
+    assert plant.pose() == (0.0, 0.0, 0.0)
+    plant.reset(1.0, 1.0, 1.0)
+    plant.reset()
+    assert plant.pose() == (0.0, 0.0, 0.0)
+    plant.step()
+    assert plant.data.time == 0.001

@@ -198,3 +198,9 @@ def test_heading_of_a_tilted_chassis(plant: Plant) -> None:
         mujoco.mju_mulQuat(q, qz, qx)
         plant.data.qpos[a + 3:a + 7] = q
         assert plant.pose()[2] == pytest.approx(th, abs=1e-12)
+
+
+def test_step_defaults_to_one_physics_step(plant: Plant) -> None:
+    plant.reset()
+    plant.step()
+    assert plant.time == plant.model.opt.timestep
