@@ -77,6 +77,13 @@ def build_model(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjModel:
     return copy.copy(_compiled(params, scene))
 
 
+def compiled_model(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjModel:
+    """The cached compiled model for ``params``, shared: read it, never modify it (use
+    :func:`build_model` for a model of your own). A copy costs a few ms; the batch engine
+    reads about 500 fields of one model per drawn plant."""
+    return _compiled(params, scene)
+
+
 @functools.lru_cache(maxsize=32)
 def _compiled(params: RobotParams, scene: Path) -> mujoco.MjModel:
     """One compile per parameter set and process (compiling costs ~15 ms, a copy ~1 ms: it

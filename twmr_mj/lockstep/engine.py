@@ -55,7 +55,7 @@ from twmr_mj.lockstep.streams import StepStreams
 from twmr_mj.lockstep.vec import math_map
 from twmr_mj.loop import traction_limit
 from twmr_mj.params import RobotParams
-from twmr_mj.plant import build_model
+from twmr_mj.plant import build_model, compiled_model
 from twmr_mj.scenario import Scenario
 
 __all__ = ["BatchInputError", "BatchRunResult", "run_batch", "run_tasks"]
@@ -94,6 +94,18 @@ class BatchRunResult:
 _FIELDS_CACHE_SIZE = 64
 
 
+@functools.lru_cache(maxsize=8)
+def _field_bytes(params: RobotParams) -> dict[str, tuple[tuple[int, ...], bytes]]:
+    """Every array field of ``params``'s compiled model: name -> (shape, bytes)."""
+    m = compiled_model(params)
+    out = {}
+    for name in dir(m):
+        a = getattr(m, name, None)
+        if not name.startswith("_") and isinstance(a, np.ndarray):
+            out[name] = (a.shape, a.tobytes())
+    return out
+
+
 @functools.lru_cache(maxsize=_FIELDS_CACHE_SIZE)
 def _model_fields(base: RobotParams, other: RobotParams) -> tuple[tuple[str, np.ndarray], ...]:
     """The model fields in which ``other``'s compiled model differs from ``base``'s, with
@@ -103,13 +115,14 @@ def _model_fields(base: RobotParams, other: RobotParams) -> tuple[tuple[str, np.
     Raises BatchInputError if one of them cannot be given per-simulation values."""
     if other == base:
         return ()
-    m0, m1 = build_model(base), build_model(other)
+    m0, m1 = compiled_model(base), compiled_model(other)  # read only
     out = []
-    for name in dir(m0):
-        a = getattr(m0, name, None)
-        if name.startswith("_") or not isinstance(a, np.ndarray):
-            continue
+    for name, (shape, raw) in _field_bytes(base).items():
         b = getattr(m1, name)
+        # equal bytes (most of the ~500 fields are), else numpy's test (NaN == NaN)
+        if b.shape == shape and b.tobytes() == raw:
+            continue
+        a = getattr(m0, name)
         if a.shape != b.shape or not np.array_equal(a, b, equal_nan=True):
             if name not in MODEL_FIELDS or a.shape != b.shape:
                 raise BatchInputError(f"plant parameters {other} change model field "
