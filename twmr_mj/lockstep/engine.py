@@ -91,7 +91,9 @@ class BatchRunResult:
 
 
 # ---- model per simulation ------------------------------------------------------------------
-_FIELDS_CACHE_SIZE = 64
+_FIELDS_CACHE_SIZE = 512
+"""Plants whose differing fields are kept (more than a chunk holds: run_batch checks every
+plant before the chunks run, which then read them again; each entry is a few small arrays)."""
 
 
 @functools.lru_cache(maxsize=8)
