@@ -52,18 +52,20 @@ def writable_file(path: str, flag: str) -> Path:
 
 
 class Progress:
-    """A one-line progress bar on stderr, only when stderr is a terminal."""
+    """A single run's progress (``loop.run``'s callback with the fraction done): the house's
+    one progress bar, ``batch.ProgressLine``, as a percentage, on stderr when it is a
+    terminal."""
 
     def __init__(self, label: str) -> None:
-        self.label = label
-        self.enabled = sys.stderr.isatty()
+        from twmr_mj.tuning.batch import ProgressLine
+
+        self._bar = ProgressLine(label, 1000, unit=None)
+        self.enabled = self._bar.tty
 
     def __call__(self, fraction: float) -> None:
-        if self.enabled:
-            n = int(30 * fraction)
-            end = "\n" if fraction >= 1.0 else ""
-            print(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {100 * fraction:5.1f}%",
-                  end=end, file=sys.stderr, flush=True)
+        self._bar.update(round(1000 * fraction))
+        if fraction >= 1.0:
+            self._bar.close()
 
 
 def load_scenario(args: argparse.Namespace, controller: str | None = None) -> Scenario:

@@ -704,11 +704,14 @@ class ProgressLine:
         total: number of steps of the bar.
         stream: where to draw (default stderr).
         enabled: force on/off (default: when the stream is a terminal).
+        unit: what is counted ("runs": done/total and runs per second), or None for a
+            percentage (a single run's progress).
     """
 
     def __init__(self, label: str, total: int, stream: TextIO | None = None,
-                 enabled: bool | None = None) -> None:
+                 enabled: bool | None = None, unit: str | None = "runs") -> None:
         self.label = label
+        self.unit = unit
         self.total = max(1, total)
         self.stream = stream if stream is not None else sys.stderr
         self.tty = self.stream.isatty() if enabled is None else enabled
@@ -732,8 +735,9 @@ class ProgressLine:
         self._last = now
         frac = min(1.0, done / self.total)
         n = int(30 * frac)
-        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {done}/{self.total} "
-                          f"({self.rate(done):.1f} runs/s) {note}\x1b[K")
+        count = (f"{done}/{self.total} ({self.rate(done):.1f} {self.unit}/s)" if self.unit
+                 else f"{100 * frac:5.1f}%")
+        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {count} {note}\x1b[K")
         self.stream.flush()
         self._drawn = True
 
