@@ -1,7 +1,7 @@
 """The tuner SIGKILLed (issue 15, item 2): the checkpoint on disk is always a whole, valid one,
 ``--resume`` continues, and the final result is bit for bit the uninterrupted tune's.
 
-A tiny tune (3 particles x 8 iterations, 0.3 s runs, one worker) in a child process is killed
+A tiny tune (3 particles x 8 iterations, 3 s runs, one worker) in a child process is killed
 at several points: in the middle of a checkpoint write (half the bytes in the temporary file),
 after the write but before its fsync and rename, right after the rename, and by a SIGKILL from
 outside at a random moment after the first iteration line. The kills inside the write come
@@ -30,7 +30,10 @@ from twmr_mj.tuning import gains, tune
 
 ROOT = Path(__file__).resolve().parents[1]
 ITERATIONS = 8
-TUNE = ["tune", "circle", "--controller", "bfsmc", "--duration", "0.3", "--particles", "3",
+DURATION = "3.0"
+"""Simulated seconds per run: long enough (about 0.1 s of wall time per iteration on an idle
+machine) that the remaining iterations outlast the random kill window of 0.2 s."""
+TUNE = ["tune", "circle", "--controller", "bfsmc", "--duration", DURATION, "--particles", "3",
         "--iterations", str(ITERATIONS), "--workers", "1", "--out", "t_bfsmc.toml"]
 
 # The child: the CLI, with atomic.write_bytes wrapped so that the Nth checkpoint write of this
@@ -135,7 +138,7 @@ def _kill_group(pgid: int) -> None:
 
 
 def _config() -> tune.TuneConfig:
-    sc = scenario.load("circle", ['controller="bfsmc"', "duration=0.3"]).as_dict()
+    sc = scenario.load("circle", ['controller="bfsmc"', f"duration={DURATION}"]).as_dict()
     return tune.TuneConfig((sc,), gains.gain_vector("bfsmc"), particles=3,
                            iterations=ITERATIONS, seed=0)
 
