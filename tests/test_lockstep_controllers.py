@@ -18,7 +18,7 @@ from twmr_mj.lockstep.controllers import (
     BatchedFuzzyTerm,
     BatchedPI,
 )
-from twmr_mj.lockstep.vec import wrap_angle_
+from twmr_mj.lockstep.kernels import wrap_angle as compiled_wrap
 
 N = 64
 DT = 0.001
@@ -33,7 +33,7 @@ def test_wrap_angle_matches_scalar() -> None:
     a = np.concatenate([rng.uniform(-50, 50, 5000), [math.pi, -math.pi, 0.0, 3 * math.pi,
                                                    -3 * math.pi, 2 * math.pi]])
     want = np.array([wrap_angle(x) for x in a.tolist()])
-    got = wrap_angle_(a.copy(), np.empty(a.size, dtype=bool))
+    got = np.array([compiled_wrap(x) for x in a.tolist()])
     assert np.array_equal(got, want)
 
 

@@ -63,7 +63,9 @@ _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 
 @_jit
 def wrap_angle(a: float) -> float:
-    """``angles.wrap_angle``: fmod by the float 2 pi, then one exact step into (-pi, pi]."""
+    """``angles.wrap_angle``: fmod by the float 2 pi (exact), then one exact correction by
+    2 pi (Sterbenz) into (-pi, pi]: the unique float there that differs from the input by an
+    integer multiple of the float 2 pi, bit for bit what ``math.remainder`` gives."""
     a = np.fmod(a, TAU)  # exact (numba has no math.fmod)
     if a > PI:
         a -= TAU
@@ -154,12 +156,12 @@ def _fuzzy(table, nn, last, inv_step, k_s, k_sdot, k_out, s, s_dot):  # type: ig
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
-def _errors_surface(li, i, has_prev, st, dt, g, inv_dt, beta_v, beta_w, v_c, w_c, v, w):  # type: ignore[no-untyped-def]
-    """The sliding loops' shared part for simulation i at its controller's index li: errors
-    with conditional integration (eq 4.21), the PI surface s = e_c + beta int(e_c) (eq 4.23)
-    and the filtered s_dot. Returns (e_v, e_w)."""
-    (sat, n_frozen, int_v, int_w, inc_v, inc_w, e_v, e_w, s1, s2, s1_dot, s2_dot) = (
-        st[0], st[1], st[2], st[3], st[4], st[5], st[6], st[7], st[8], st[9], st[10], st[11])
+def _errors(li, i, st, dt, v_c, w_c, v, w):  # type: ignore[no-untyped-def]
+    """Every inner loop's first part for simulation i at its controller's index li: commit
+    the previous increment unless saturated (conditional integration), e_c (eq 4.21) and the
+    new rectangle-rule increment. Returns (e_v, e_w)."""
+    sat, n_frozen, int_v, int_w, inc_v, inc_w, e_v, e_w = (st[0], st[1], st[2], st[3], st[4],
+                                                           st[5], st[6], st[7])
     if sat[li]:
         n_frozen[li] += 1
         sat[li] = False
@@ -172,6 +174,15 @@ def _errors_surface(li, i, has_prev, st, dt, g, inv_dt, beta_v, beta_w, v_c, w_c
     e_w[li] = ew
     inc_v[li] = ev * dt
     inc_w[li] = ew * dt
+    return ev, ew
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def _errors_surface(li, i, has_prev, st, dt, g, inv_dt, beta_v, beta_w, v_c, w_c, v, w):  # type: ignore[no-untyped-def]
+    """The sliding loops' shared part: :func:`_errors`, then the PI surface s = e_c +
+    beta int(e_c) (eq 4.23) and the filtered s_dot. Returns (e_v, e_w)."""
+    int_v, int_w, s1, s2, s1_dot, s2_dot = st[2], st[3], st[8], st[9], st[10], st[11]
+    ev, ew = _errors(li, i, st, dt, v_c, w_c, v, w)
     new = ev + beta_v[li] * int_v[li]
     if has_prev:
         s1_dot[li] = s1_dot[li] + g * ((new - s1[li]) * inv_dt - s1_dot[li])
@@ -232,24 +243,12 @@ def _bfsmc(has_prev, prm, lo, hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l
 def _pi(prm, lo, hi, v_c, w_c, v, w, tau_r, tau_l, active, bad):  # type: ignore[no-untyped-def]
     """``PIVelocity.torque``: a = kp e_c + ki int(e_c), tau = E^-1 a."""
     st, dt, c_v, c_w, kp_v, ki_v, kp_w, ki_w = prm
-    sat, n_frozen, int_v, int_w, inc_v, inc_w, e_v, e_w = (st[0], st[1], st[2], st[3], st[4],
-                                                           st[5], st[6], st[7])
+    int_v, int_w = st[2], st[3]
     for li in range(hi - lo):
         i = lo + li
         if not active[i] or bad[i]:
             continue
-        if sat[li]:
-            n_frozen[li] += 1
-            sat[li] = False
-        else:
-            int_v[li] = int_v[li] + inc_v[li]
-            int_w[li] = int_w[li] + inc_w[li]
-        ev = v_c[i] - v[i]
-        ew = w_c[i] - w[i]
-        e_v[li] = ev
-        e_w[li] = ew
-        inc_v[li] = ev * dt
-        inc_w[li] = ew * dt
+        ev, ew = _errors(li, i, st, dt, v_c, w_c, v, w)
         tv = c_v * (kp_v[li] * ev + ki_v[li] * int_v[li])
         tw = c_w * (kp_w[li] * ew + ki_w[li] * int_w[li])
         tau_r[i] = tv + tw
