@@ -90,3 +90,36 @@ def test_mass_matrix_from_mj_fullM_matches_analytic_at_any_pose(plant: Plant) ->
     for _ in range(5):
         plant.reset(*rng.uniform(-3, 3, 2), theta=float(rng.uniform(-4, 4)))
         np.testing.assert_allclose(plant.reduced_mass_matrix(), ref, rtol=1e-10)
+
+
+def test_dropping_the_textures_changes_no_physics() -> None:
+    """build_spec drops the scene's textures (22 of a compile's 23 ms): every model field but
+    the texture and material ones is byte-equal with them kept, and 2 s of random voltages
+    step both models to the same state bit for bit."""
+    from twmr_mj.plant import build_spec
+
+    with_tex = build_spec(RobotParams(), textures=True).compile()
+    without = build_model(RobotParams())
+    assert with_tex.ntex > 0 and without.ntex == 0
+    visual = ("tex_", "mat_", "ntex", "ntexdata", "name", "names", "signature")
+    compared = 0
+    for name in dir(with_tex):
+        a = getattr(with_tex, name, None)
+        if name.startswith(("_", *visual)) or not isinstance(a, np.ndarray):
+            continue
+        b = getattr(without, name)
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), name
+        compared += 1
+    assert compared > 200
+    for opt in ("timestep", "impratio", "integrator", "cone"):
+        assert getattr(with_tex.opt, opt) == getattr(without.opt, opt)
+    datas = [mujoco.MjData(m) for m in (with_tex, without)]
+    rng = np.random.default_rng(7)
+    for k in range(2000):
+        u = rng.uniform(-24, 24, size=2) if k % 50 == 0 else None
+        for m, d in zip((with_tex, without), datas, strict=True):
+            if u is not None:
+                d.ctrl[:] = u
+            mujoco.mj_step(m, d)
+    assert datas[0].qpos.tobytes() == datas[1].qpos.tobytes()
+    assert datas[0].qvel.tobytes() == datas[1].qvel.tobytes()

@@ -131,30 +131,70 @@ def _workers_cpu() -> float:
     return total
 
 
-def _mj_cpu(steps: int = 20_000) -> tuple[float, float]:
-    """(wall, CPU) seconds per bare mj_step, measured now."""
-    plant = Plant()
-    plant.data.ctrl[:] = (6.0, 5.0)
-    mujoco.mj_step(plant.model, plant.data, 100)
-    w0, c0 = time.perf_counter(), time.process_time()
-    for _ in range(steps // 100):
+def _mj_cpu(plants: Sequence[Plant] = (), steps: int = 20_000) -> tuple[float, float]:
+    """(wall, CPU) seconds per bare mj_step, measured now, averaged over ``plants`` (the
+    runs' own models, e.g. drawn masses and wheel friction: a frictionloss row makes the
+    constraint solver, and so mj_step, dearer) or the nominal plant."""
+    plants = list(plants) or [Plant()]
+    per = max(100, steps // len(plants) // 100 * 100)
+    wall = cpu = 0.0
+    for plant in plants:
+        plant.data.ctrl[:] = (6.0, 5.0)
         mujoco.mj_step(plant.model, plant.data, 100)
-    n = steps // 100 * 100
-    return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
+        w0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(per // 100):
+            mujoco.mj_step(plant.model, plant.data, 100)
+        wall += time.perf_counter() - w0
+        cpu += time.process_time() - c0
+    n = per * len(plants)
+    return wall / n, cpu / n
+
+
+def _batch_cpu(plants: Sequence[Plant], nsim: int = 128, steps: int = 500) -> float:
+    """CPU seconds per robot-step of bare ``Batch.step`` (no control) over nsim simulations,
+    simulation i on ``plants[i % len(plants)]``'s model: what MuJoCo's batch costs on the
+    runs' own models, the engine's floor once the physics is batched."""
+    b = Batch(plants[0].model, nsim, 1, persistent=True)
+    b.set_models([plants[i % len(plants)].model for i in range(nsim)])
+    b.bind("qpos")[:] = plants[0].data.qpos
+    b.bind("ctrl")[:] = (6.0, 5.0)
+    b.step(nstep=100)
+    c0 = time.process_time()
+    for _ in range(steps):
+        b.step(nstep=1)
+    return (time.process_time() - c0) / (steps * nsim)
+
+
+def _drawn_plants(bases: Any, n_draws: int, seed: int, sample: int = 20) -> list[Plant]:
+    """The MuJoCo plants of the first ``sample`` of a sweep's draws, built as the loop builds
+    them (drawn parameters, timestep, wheel friction): the sweep's own physics floor."""
+    from twmr_mj.scenario import from_dict
+    from twmr_mj.tuning import sweep
+
+    base = next(iter(bases.values()))
+    plants = []
+    for draw in sweep.make_draws(n_draws, seed)[:sample]:
+        sc = from_dict(sweep.scenario_for_draw(base, draw), "bench draw")
+        plant = Plant(sc.plant_params())
+        plant.set_timestep(sc.physics_dt)
+        plant.set_wheel_friction(*sc.friction)
+        plants.append(plant)
+    return plants
 
 
 def _phase(label: str, robot_steps: float, workers: int, target: float,
-           fn: Callable[[], float]) -> tuple[float, float]:
+           fn: Callable[[], float], plants: Sequence[Plant] = ()) -> tuple[float, float]:
     """Run fn (it returns its workers' CPU seconds); print its wall and CPU time against the
     physics floor of robot_steps bare
-    mj_steps, with mj_step timed just before and after (a shared machine's load changes by the
+    mj_steps (of ``plants``, the runs' own models, when given), with mj_step timed just before
+    and after (a shared machine's load changes by the
     minute: the wall ratio uses the floor measured around the phase, the CPU ratio counts
     only the work done, which other processes' load does not inflate)."""
-    w_before, c_before = _mj_cpu()
+    w_before, c_before = _mj_cpu(plants)
     cpu0, kids0, t0 = _cpu(), _workers_cpu(), time.perf_counter()
     kids = fn()
     wall, cpu = time.perf_counter() - t0, _cpu() - cpu0 + kids - kids0
-    w_after, c_after = _mj_cpu()
+    w_after, c_after = _mj_cpu(plants)
     floor_wall = robot_steps * (w_before + w_after) / 2 / workers
     floor_cpu = robot_steps * (c_before + c_after) / 2
     ratio = cpu / floor_cpu
@@ -190,6 +230,14 @@ def end_to_end(phases: Sequence[str], workers: int = 2) -> None:
                                                 900 * 30_000, workers, TUNE_TARGET, run_tune)
     spiral = scenario.load("spiral").as_dict()
     bases = sweep.bases_for(spiral, ["bsmc", "bfsmc"])
+    drawn = _drawn_plants(bases, 1000, 0)
+    if any(f"sweep-{e}" in phases for e in ("batch", "pool")):
+        nominal, drawn_cost = _mj_cpu()[1], _mj_cpu(drawn)[1]
+        batched = _batch_cpu(drawn)
+        print(f"  sweep floor: mj_step on 20 of its drawn plants {drawn_cost * 1e6:.2f} us CPU, "
+              f"nominal plant {nominal * 1e6:.2f} us ({drawn_cost / nominal:.2f}x); bare "
+              f"Batch.step of 128 on the drawn plants {batched * 1e6:.2f} us "
+              f"({batched / drawn_cost:.2f}x the floor: the engine's own floor)")
     for engine_name in ("batch", "pool"):
         if f"sweep-{engine_name}" not in phases:
             continue
@@ -201,7 +249,8 @@ def end_to_end(phases: Sequence[str], workers: int = 2) -> None:
 
         _, cpus[f"sweep-{engine_name}"] = _phase(
             f"sweep spiral -n 1000 (2,000 runs) on {engine_name:>5}",
-            2000 * round(spiral["duration"] / 0.001), workers, SWEEP_TARGET, run_sweep)
+            2000 * round(spiral["duration"] / 0.001), workers, SWEEP_TARGET, run_sweep,
+            drawn)
     for kind in ("tune", "sweep"):
         if f"{kind}-batch" in cpus and f"{kind}-pool" in cpus:
             print(f"{kind}: batch engine / pool (CPU): "

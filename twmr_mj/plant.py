@@ -34,10 +34,19 @@ class PhysicsError(RuntimeError):
     """The simulation produced a MuJoCo warning or a non-finite state."""
 
 
-def build_spec(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjSpec:
-    """The scene's spec with ``params`` applied (masses, inertias, geometry, motors)."""
+def build_spec(params: RobotParams, scene: Path = SCENE_XML, *,
+               textures: bool = False) -> mujoco.MjSpec:
+    """The scene's spec with ``params`` applied (masses, inertias, geometry, motors).
+
+    The scene's textures (skybox, floor checker: the Menagerie look for MuJoCo's viewer) are
+    dropped unless ``textures``: nothing here renders with MuJoCo, they change no physics
+    field (tests/test_plant.py steps both models bit for bit), and generating them is 22 of
+    the 23 ms a compile takes (0.4 ms without), which a sweep of drawn plants or a per-run
+    pool pays once per run."""
     p = params
     spec = mujoco.MjSpec.from_file(str(scene))
+    if not textures:
+        _drop_textures(spec)
     chassis = spec.body("chassis")
     chassis.pos = [0.0, 0.0, p.R]
     chassis.mass = p.chassis_mass
@@ -72,6 +81,14 @@ def build_spec(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjSpec:
     return spec
 
 
+def _drop_textures(spec: mujoco.MjSpec) -> None:
+    """Delete the spec's textures and the materials' references to them (colours stay)."""
+    for texture in list(spec.textures):
+        spec.delete(texture)
+    for material in spec.materials:
+        material.textures = [""] * len(material.textures)
+
+
 def build_model(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjModel:
     """Compile the scene with ``params`` applied (a fresh model the caller may modify)."""
     return copy.copy(_compiled(params, scene))
@@ -86,8 +103,9 @@ def compiled_model(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjMod
 
 @functools.lru_cache(maxsize=32)
 def _compiled(params: RobotParams, scene: Path) -> mujoco.MjModel:
-    """One compile per parameter set and process (compiling costs ~15 ms, a copy ~1 ms: it
-    matters for PSO and sweeps that run thousands of short simulations)."""
+    """One compile per parameter set and process (compiling costs ~0.4 ms without the
+    textures, a copy less: it matters for PSO and sweeps that run thousands of short
+    simulations)."""
     return build_spec(params, scene).compile()
 
 
