@@ -257,3 +257,43 @@ def test_a_cut_or_damaged_gains_file_never_loads_other_gains(
     code = cli.main(["sweep", "circle", "-n", "2", "--duration", "0.2", "--gains", str(p)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "gains_sha256" in err[0], err
+
+
+def test_a_scenario_cut_mid_line_is_refused_or_warned_never_silent(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A hand-written scenario has no digest: cut at every byte, it is refused in one line
+    (not TOML, or a value the schema rejects), or loads with a ScenarioWarning when its last
+    line holds a value without a newline (``duration = 30`` cut to ``duration = 3``), or is a
+    cut at a line boundary (indistinguishable from a shorter file: the one case that loads
+    silently, named in the docstring of scenario._warn_if_cut)."""
+    import warnings
+
+    text = ('# a scenario of its own (no gains_file paths to resolve)\nname = "cut"\n'
+            'trajectory = "spiral"\ncontroller = "bsmc"\nduration = 30\n\n[limits]\n'
+            'max_error = 1.5\n')  # "duration = 3" and "max_error = 1" are valid values
+    p = tmp_path / "cut.toml"
+    refused = warned = silent = 0
+    for n in range(1, len(text)):
+        p.write_text(text[:n])
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            try:
+                scenario.load(str(p))
+            except scenario.ScenarioError as exc:
+                assert "\n" not in str(exc) and str(p) in str(exc)
+                refused += 1
+                continue
+        ours = [w for w in seen if issubclass(w.category, scenario.ScenarioWarning)]
+        if text[n - 1] == "\n" or not text[:n].rsplit("\n", 1)[-1].split("#")[0].count("="):
+            assert not ours, (n, text[:n][-40:])
+            silent += 1
+        else:
+            assert len(ours) == 1 and "cut off" in str(ours[0].message), (n, text[:n][-40:])
+            warned += 1
+    assert refused > 0 and warned > 0 and silent > 0
+    cut = text.index("duration = 30") + len("duration = 3")
+    p.write_text(text[:cut])  # "duration = 30" cut to "duration = 3": loads, with one line
+    code = cli.main(["scenario", str(p), "--duration", "0.05"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 0 and len(err) == 1, err
+    assert err[0].startswith("twmr-mj: warning: ") and "'duration = 3'" in err[0], err

@@ -12,6 +12,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -20,6 +21,7 @@ from twmr_mj.commands.common import UsageError
 from twmr_mj.params import ParameterError
 from twmr_mj.robot import RobotFileError
 from twmr_mj.scenario import ScenarioError
+from twmr_mj.scenario_schema import ScenarioWarning
 
 __all__ = ["UsageError", "build_parser", "main"]
 
@@ -42,11 +44,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
+                      lineno: int, file: object = None, line: str | None = None) -> None:
+    """Warnings raised for the user (:class:`ScenarioWarning`) as one line on stderr; any other
+    in Python's own format."""
+    if issubclass(category, ScenarioWarning):
+        print(f"twmr-mj: warning: {message}", file=sys.stderr)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        code: int = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            code: int = args.func(args)
     except (UsageError, ParameterError, ScenarioError, RobotFileError) as exc:
         print(f"twmr-mj: error: {exc}", file=sys.stderr)
         return 2

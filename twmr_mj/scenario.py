@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +36,7 @@ from twmr_mj.scenario_schema import (
     SCHEMA,
     TREE,
     ScenarioError,
+    ScenarioWarning,
     validate,
 )
 
@@ -259,7 +261,8 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
     path = resolve_path(name_or_path, search)
     where = str(path)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -282,7 +285,24 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
         base = _merge(base, {"gains": _load_gains_file(path.parent / gains_file, controller,
                                                            where)})
     data = _merge(base, {k: v for k, v in raw.items() if k != "gains_file"})
-    return from_dict(data, where)
+    loaded = from_dict(data, where)
+    _warn_if_cut(text, where)  # only for a file that loads: a refused one gets one line
+    return loaded
+
+
+def _warn_if_cut(text: str, where: str) -> None:
+    """Warn (:class:`ScenarioWarning`) when a scenario file's last line has no newline and
+    holds a value: what a file cut off mid-line looks like (``duration = 30`` cut to
+    ``duration = 3`` is valid TOML). A hand-written file has no digest, so this is a warning,
+    not a refusal (some editors write no final newline); a file cut at a line boundary cannot
+    be told from a shorter one. Tuned-gains files carry a digest and are refused instead."""
+    if not text or text.endswith("\n"):
+        return
+    last = text.rsplit("\n", 1)[-1].split("#", 1)[0].strip()
+    if "=" in last:
+        warnings.warn(ScenarioWarning(
+            f"{where}: the last line ({last!r}) has no newline at its end: is the file cut "
+            "off? (loaded as it is)"), stacklevel=3)  # the caller of load
 
 
 def _load_gains_file(path: Path, controller: str, where: str) -> dict[str, Any]:

@@ -55,6 +55,11 @@ class ScenarioError(ValueError):
     """A scenario that cannot run: one line naming file, key and expectation."""
 
 
+class ScenarioWarning(UserWarning):
+    """A scenario that loads but looks damaged (a file cut off mid-line): the CLI prints it as
+    one ``twmr-mj: warning:`` line on stderr and goes on."""
+
+
 class _Absent:
     """The default of a key that has none (left out of ``DEFAULTS``)."""
 

@@ -137,11 +137,12 @@ _MALLOC_SET = False
 def _fixed_mmap_threshold() -> None:
     """Once per process: make glibc hand large blocks straight back to the OS.
 
-    Every MjData allocates a 13.6 MB arena (and compiled models held 5 MB of textures until
-    ``plant.build_spec`` dropped them). glibc raises its mmap threshold after the first such block is
-    freed, and from then on serves them from the heap, which fragments: measured over 1,000
-    runs with distinct plant parameters a worker grew from 360 to 740 MB. A fixed threshold
-    (1 MiB, ``mallopt(M_MMAP_THRESHOLD)``) keeps it flat. No-op where glibc is absent.
+    Every MjData allocates a 13.6 MB arena (and compiled models held 5 MB of textures
+    until ``plant.build_spec`` dropped them). glibc raises its mmap threshold after the first
+    such block is freed, and from then on serves them from the heap, which fragments:
+    measured over 1,000 runs with distinct plant parameters a worker grew from 360 to 740 MB.
+    A fixed threshold (1 MiB, ``mallopt(M_MMAP_THRESHOLD)``) keeps it flat. No-op where
+    glibc is absent.
     """
     global _MALLOC_SET
     if _MALLOC_SET:
