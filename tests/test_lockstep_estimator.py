@@ -119,10 +119,42 @@ def test_streams_match_measurement_stream() -> None:
                 assert [st.enc[0][j, i], st.enc[1][j, i]] == en
                 due = k % every[i] == 0
                 assert st.scheduled[j, i] == due
+                if not due:
+                    assert not st.arrived[j, i] and not st.outlier[j, i]
+                    assert [st.noise[c][j, i] for c in range(3)] == [0.0, 0.0, 0.0]
                 if due:
                     row = ms.next()
                     assert st.arrived[j, i] == (row is not None)
+                    if row is None:  # a lost measurement is no outlier and has no noise
+                        assert not st.outlier[j, i]
+                        assert [st.noise[c][j, i] for c in range(3)] == [0.0, 0.0, 0.0]
                     if row is not None:
                         assert [st.noise[c][j, i] for c in range(3)] == list(row[:3])
                         assert st.outlier[j, i] == bool(row[3])
-    assert st.outlier.any() or True
+    assert st.outlier.any() and not st.arrived.all()
+
+
+def test_take_and_encoder_block_are_next_and_encoder_noise_in_turn() -> None:
+    """MeasurementStream.take(n) / encoder_block(k0, n) (the batch engine's block reads) give
+    the numbers n calls of next() / encoder_noise(k) give, across the 1000-row draw blocks."""
+    sc = scenario.load("circle", ["seed=4", "sensors.encoder_noise_std=0.01",
+                                  "faults.dropout_start=1.5", "faults.dropout_end=2.5",
+                                  "faults.dropout_probability=0.3",
+                                  "faults.outlier_probability=0.2", "faults.outlier_size=0.5"])
+    a, b = MeasurementStream(sc, 1), MeasurementStream(sc, 1)
+    lost_seen = hit_seen = 0
+    k = 0
+    for n in (1, 998, 3, 1500, 700, 1):  # crossing the blocks at 1000, 2000, 3000
+        noise, lost, hit = a.take(n)
+        enc = a.encoder_block(k, n)
+        for j in range(n):
+            row = b.next()
+            assert bool(lost[j]) == (row is None)
+            if row is not None:
+                assert list(noise[j]) == list(row[:3]) and bool(hit[j]) == bool(row[3])
+            assert list(enc[j]) == b.encoder_noise(k + j)
+        lost_seen += int(lost.sum())
+        hit_seen += int((hit & ~lost).sum())
+        k += n
+    assert lost_seen > 0 and hit_seen > 0
+    assert a.next() == b.next()  # the two still agree after the block reads

@@ -93,7 +93,10 @@ class MeasurementStream:
         self._meas_dt = meas_every * sc.control_dt
         self._i = 0  # measurement index
         self._rows: list[tuple[float, float, float, int] | None] = []
+        self._pos = 0  # the next row of the block
+        self._block: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._enc_rows: list[list[float]] = []
+        self._enc_block = np.zeros((0, 2))
         self._enc_start = -self.BLOCK
 
     def _refill(self) -> None:
@@ -109,26 +112,70 @@ class MeasurementStream:
             ang = self._fault.uniform(0, 2 * math.pi, n)
             noise[hit, 0] += f["outlier_size"] * np.cos(ang[hit])
             noise[hit, 1] += f["outlier_size"] * np.sin(ang[hit])
+        self._block = (noise, lost, hit)
         self._rows = [None if gone else (a, b, c, int(h)) for (a, b, c), gone, h in
                       zip(noise.tolist(), lost.tolist(), hit.tolist(), strict=True)]
-        self._rows.reverse()  # pop() from the end
+        self._pos = 0
 
     def next(self) -> tuple[float, float, float, int] | None:
         """The next measurement's noise (dx, dy, dtheta, is_outlier), or None if it is lost."""
-        if not self._rows:
+        if self._pos >= len(self._rows):
             self._refill()
         self._i += 1
-        return self._rows.pop()
+        self._pos += 1
+        return self._rows[self._pos - 1]
+
+    def take(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next ``count`` measurements at once, as ``count`` calls of :meth:`next` give
+        them: noise (count, 3) [m, m, rad] (rows of lost ones included, unused), lost (count,)
+        and outlier (count,) flags. For the batch engine, which lays them out per block."""
+        noise = np.empty((count, 3))
+        lost = np.empty(count, dtype=bool)
+        hit = np.empty(count, dtype=bool)
+        done = 0
+        while done < count:
+            if self._block is None or self._pos >= len(self._rows):
+                self._refill()
+            assert self._block is not None
+            b_noise, b_lost, b_hit = self._block
+            m = min(count - done, len(self._rows) - self._pos)
+            sl = slice(self._pos, self._pos + m)
+            noise[done:done + m] = b_noise[sl]
+            lost[done:done + m] = b_lost[sl]
+            hit[done:done + m] = b_hit[sl]
+            done += m
+            self._pos += m
+            self._i += m
+        return noise, lost, hit
 
     def encoder_noise(self, k: int) -> list[float]:
         """Noise on (phi_R_dot, phi_L_dot) at control step k (k increasing)."""
         j = k - self._enc_start
         if j >= self.BLOCK:
-            self._enc_start = k
+            self._refill_encoder(k)
             j = 0
-            self._enc_rows = (self._enc.standard_normal((self.BLOCK, 2))
-                              * self._enc_std).tolist()
         return self._enc_rows[j]
+
+    def encoder_block(self, k0: int, rows: int) -> np.ndarray:
+        """The encoder noise of steps k0 .. k0 + rows - 1, (rows, 2) [rad/s]: what
+        :meth:`encoder_noise` gives for each of them, called in turn (for the batch engine)."""
+        out = np.empty((rows, 2))
+        done = 0
+        while done < rows:
+            k = k0 + done
+            j = k - self._enc_start
+            if j >= self.BLOCK:
+                self._refill_encoder(k)
+                j = 0
+            m = min(rows - done, self.BLOCK - j)
+            out[done:done + m] = self._enc_block[j:j + m]
+            done += m
+        return out
+
+    def _refill_encoder(self, k: int) -> None:
+        self._enc_start = k
+        self._enc_block = self._enc.standard_normal((self.BLOCK, 2)) * self._enc_std
+        self._enc_rows = self._enc_block.tolist()
 
 
 class RunDiverged(RuntimeError):

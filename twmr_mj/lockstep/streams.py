@@ -65,16 +65,19 @@ class StepStreams:
             if active is not None and not active[i]:
                 continue
             first = -k0 % every
-            for j in range(first, rows, every):
-                self.scheduled[j, i] = True
-                row = ms.next()
-                if row is not None:
-                    self.arrived[j, i] = True
-                    nx[j, i], ny[j, i], nth[j, i], hit = row
-                    self.outlier[j, i] = bool(hit)
+            due = range(first, rows, every)
+            if len(due):  # the block's measurements of this simulation, at once
+                noise, lost, hit = ms.take(len(due))
+                sl = slice(first, rows, every)
+                self.scheduled[sl, i] = True
+                arrived = ~lost
+                self.arrived[sl, i] = arrived
+                noise[lost] = 0.0  # a lost measurement leaves its row at 0, as next()'s None
+                nx[sl, i], ny[sl, i], nth[sl, i] = noise[:, 0], noise[:, 1], noise[:, 2]
+                self.outlier[sl, i] = hit & arrived
             if self._enc_std[i]:
                 er, el = self.enc
-                for j in range(rows):
-                    er[j, i], el[j, i] = ms.encoder_noise(k0 + j)
+                enc = ms.encoder_block(k0, rows)
+                er[:rows, i], el[:rows, i] = enc[:, 0], enc[:, 1]
         self.any_scheduled = [bool(x) for x in np.asarray(self.scheduled.any(axis=1)).tolist()]
         self.any_arrived = [bool(x) for x in np.asarray(self.arrived.any(axis=1)).tolist()]
