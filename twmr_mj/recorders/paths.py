@@ -13,10 +13,13 @@ A recording is written to ``<name>.partial`` in the target's own folder and rena
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import BinaryIO
 
 from twmr_mj import atomic
 
@@ -64,6 +67,9 @@ def check_output(path: str | os.PathLike[str], *, force: bool, flag: str,
         raise OutputPathError(f"{where}: file exists; pass --force to replace it (the old file "
                               "stays until the new recording is complete)")
     part = partial_path(p)
+    if part.exists() and _is_claimed(part):
+        raise OutputPathError(f"{where}: another process is recording to this path now "
+                              f"({part.name} is locked); wait for it or choose another path")
     if part.exists() and not force:
         raise OutputPathError(f"{where}: {part.name} exists (a recording cut off by a killed "
                               "run?); recover it with `twmr-mj replay --recover`, remove it, or "
@@ -81,6 +87,51 @@ def _probe_writable(folder: Path, where: str) -> None:
                               f"({exc.strerror or exc})") from None
     os.close(fd)
     os.unlink(name)
+
+
+def claim(partial: Path, where: str) -> BinaryIO:
+    """Open ``partial`` for writing, locked against a second writer (``flock``, exclusive):
+    two runs given the same output path (both with ``--force``, started together) would
+    otherwise write one file in turns. The lock is taken before the file is emptied, so the
+    loser leaves the winner's bytes alone; it is released when the file is closed (or the
+    process dies: a killed run's ``.partial`` is not locked).
+
+    Returns:
+        The open file, empty, positioned at 0 (keep it open while the recording is written;
+        a writer that opens the path itself, such as rerun's FileSink, writes the same file).
+
+    Raises:
+        OutputPathError: another process holds the lock (one line, naming the path).
+    """
+    fd = os.open(partial, os.O_WRONLY | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise OutputPathError(f"{where}: another process is recording to this path now "
+                              f"({partial.name} is locked); wait for it or choose another "
+                              "path") from None
+    except BaseException:
+        os.close(fd)
+        raise
+    os.ftruncate(fd, 0)
+    return os.fdopen(fd, "wb")
+
+
+def _is_claimed(partial: Path) -> bool:
+    """True if a live process holds :func:`claim`'s lock on ``partial``."""
+    try:
+        fd = os.open(partial, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    return False
 
 
 def commit(partial: Path, final: Path) -> None:

@@ -57,7 +57,13 @@ from numpy.typing import NDArray
 
 from twmr_mj.frames import FRAME_INDEX
 from twmr_mj.recorders import geometry
-from twmr_mj.recorders.paths import OutputPathError, check_output, commit, partial_path
+from twmr_mj.recorders.paths import (
+    OutputPathError,
+    check_output,
+    claim,
+    commit,
+    partial_path,
+)
 
 if TYPE_CHECKING:
     from twmr_mj.loop import RunResult
@@ -154,6 +160,7 @@ class RerunSession:
         self._server: subprocess.Popen[bytes] | None = None
         self._server_log: IO[bytes] | None = None
         self.closed = False
+        self._claim: IO[bytes] | None = None
         sinks: list[Any] = []
         self.stream = rr.RecordingStream(APP_ID, recording_id=uuid.uuid4(), send_properties=True)
         try:
@@ -163,7 +170,8 @@ class RerunSession:
                 sinks.append(rr.GrpcSink(self.grpc_url))
             if view:
                 sinks.append(rr.GrpcSink(_spawn_viewer()))
-            if self.partial is not None:
+            if self.partial is not None:  # locked against a second writer while it is ours
+                self._claim = claim(self.partial, f"--save {save}")
                 sinks.append(rr.FileSink(str(self.partial)))
             self.stream.set_sinks(*sinks)
             self.stream.send_recording_name(name)
@@ -172,6 +180,8 @@ class RerunSession:
                                            make_active=True, make_default=True)
         except BaseException:
             self._stop_server()
+            if self._claim is not None:
+                self._claim.close()
             raise
 
     def recorder(self, prefix: str = "", rate: float | None = DISPLAY_RATE) -> RerunRecorder:
@@ -197,6 +207,9 @@ class RerunSession:
         self.stream.disconnect()
         if complete and self.partial is not None and self.path is not None:
             commit(self.partial, self.path)
+        if self._claim is not None:  # the lock goes after the rename: no writer in between
+            self._claim.close()
+            self._claim = None
 
     def serve_for(self, seconds: float | None) -> None:
         """Keep serving for ``seconds`` (None: until Ctrl-C or the server exits)."""
