@@ -13,6 +13,13 @@ physical plant also needs; those are chosen here and justified in ``models/twmr/
   ``RobotParams(b_m=0.5)`` reproduces the table literally.
 * wheel mass, wheel width, caster position and radius, and the chassis's two horizontal
   principal moments (which Table 3.1 does not give) are geometry of our model.
+* the caster: a frictionless ball (``caster = "ball"``, the default: no force in the plane,
+  as the thesis's model assumes) or a swivel caster (``caster = "swivel"``): a vertical swivel
+  hinge at ``caster_x``, a fork that trails the caster wheel ``caster_trail`` behind it and
+  ``caster_fork_drop`` below it, a wheel of radius ``caster_radius`` on a horizontal axle,
+  rolling resistance ``caster_rolling_resistance`` and swivel damping
+  ``caster_swivel_damping`` (``models/twmr/README.md``, "The swivel caster"). The swivel
+  parameters are validated whatever the caster, and only the swivel caster uses them.
 
 m and I are the *whole* robot's mass and yaw inertia about the vertical axis through its
 centre of mass (Table 3.1, rows 1 and 7); the chassis's share is derived from them, so changing
@@ -24,6 +31,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
+
+CASTERS = ("ball", "swivel")
+"""The caster models: a frictionless ball, or a swivel caster (hinge, trail, rolling wheel)."""
+
+SWIVEL_FIT_TOLERANCE = 1e-6
+"""How far [m] a swivel caster wheel's bottom may be off the floor (rounding of the inputs)."""
+
+CASTER_WHEEL_WIDTH = 0.02
+"""A swivel caster wheel's width [m] (its inertia only): chosen."""
 
 
 class ParameterError(ValueError):
@@ -55,6 +71,21 @@ class RobotParams:
         caster_radius: radius of the frictionless ball caster [m].
         chassis_com_z: chassis CoM height above the axle [m] (tipping only).
         chassis_tilt_inertia_ratio: chassis Ixx = Iyy = ratio * Izz (>= 0.5 for a real body).
+        caster: ``"ball"`` (frictionless ball at ``caster_x``, default) or ``"swivel"``.
+        caster_trail: swivel caster: horizontal distance from the swivel axis back to the
+            caster wheel's axle, the trail (offset) [m] (>= 0; < |caster_x - d|, or the
+            contact swings past the CoM and the robot tips).
+        caster_mount_height: swivel caster: height of the swivel pivot (the caster's top
+            plate on the chassis) above the floor with the robot level [m].
+        caster_fork_drop: swivel caster: vertical distance from the pivot down to the caster
+            wheel's axle [m]; the wheel touches the floor only if caster_fork_drop +
+            caster_radius = caster_mount_height (to 1 um).
+        caster_mass: swivel caster: the fork and wheel together [kg], half each (inside m).
+        caster_rolling_resistance: swivel caster: rolling-resistance coefficient c_rr [-]: a
+            force c_rr N_c against the caster wheel's rolling (N_c its normal load), i.e. a
+            torque c_rr N_c r about its axle (MuJoCo's rolling friction c_rr r [m]).
+        caster_swivel_damping: swivel caster: viscous damping of the swivel bearing
+            [N m s/rad].
     """
 
     m: float = 10.0
@@ -76,9 +107,21 @@ class RobotParams:
     caster_radius: float = 0.025
     chassis_com_z: float = 0.03
     chassis_tilt_inertia_ratio: float = 0.55
+    caster: str = "ball"
+    caster_trail: float = 0.03
+    caster_mount_height: float = 0.065
+    caster_fork_drop: float = 0.04
+    caster_mass: float = 0.1
+    caster_rolling_resistance: float = 0.015
+    caster_swivel_damping: float = 1e-4
 
     def __post_init__(self) -> None:
+        if self.caster not in CASTERS:
+            raise ParameterError(f"RobotParams.caster = {self.caster!r}: expected one of "
+                                 f"{', '.join(CASTERS)}")
         for f in fields(self):
+            if f.name == "caster":
+                continue
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise ParameterError(f"RobotParams.{f.name}: expected a number, got {value!r}")
@@ -90,7 +133,8 @@ class RobotParams:
             if getattr(self, name) <= 0:
                 raise ParameterError(
                     f"RobotParams.{name} = {getattr(self, name)}: expected > 0")
-        for name in ("b_m", "J_m"):
+        for name in ("b_m", "J_m", "caster_trail", "caster_mount_height", "caster_fork_drop",
+                     "caster_mass", "caster_rolling_resistance", "caster_swivel_damping"):
             if getattr(self, name) < 0:
                 raise ParameterError(
                     f"RobotParams.{name} = {getattr(self, name)}: expected >= 0")
@@ -115,20 +159,84 @@ class RobotParams:
             raise ParameterError(
                 f"RobotParams.chassis_tilt_inertia_ratio = {self.chassis_tilt_inertia_ratio}: "
                 "expected >= 0.5 (Ixx + Iyy >= Izz for a real body)")
+        if self.caster == "swivel":
+            self._check_swivel()
         if self.chassis_inertia_zz <= 0:
             raise ParameterError(
                 f"RobotParams.I = {self.I}: expected > {self.I - self.chassis_inertia_zz:.4g} "
                 "kg m^2 (the wheels alone have that much yaw inertia about the CoM)")
 
+    def _check_swivel(self) -> None:
+        """The swivel caster's geometry: it touches the floor, and its contact stays on the far
+        side of the CoM from the axle however the caster swivels."""
+        gap = self.caster_mount_height - self.caster_fork_drop - self.caster_radius
+        if abs(gap) > SWIVEL_FIT_TOLERANCE:
+            where = ("above the floor: the caster would not touch the floor" if gap > 0 else
+                     "below the floor: the caster would lift the drive wheels off it")
+            raise ParameterError(
+                f"RobotParams.caster_mount_height = {self.caster_mount_height}: expected "
+                f"caster_fork_drop + caster_radius = "
+                f"{self.caster_fork_drop + self.caster_radius:.6g} m (the caster wheel's "
+                f"bottom is {1000 * abs(gap):.3g} mm {where})")
+        if self.caster_fork_drop <= 0:
+            raise ParameterError(f"RobotParams.caster_fork_drop = {self.caster_fork_drop}: "
+                                 "expected > 0 (the wheel hangs below its pivot)")
+        if self.caster_mass <= 0:
+            raise ParameterError(f"RobotParams.caster_mass = {self.caster_mass}: expected > 0 "
+                                 "(a swivel caster's fork and wheel are moving bodies)")
+        reach = abs(self.caster_x - self.d)
+        if not self.caster_trail < reach:
+            raise ParameterError(
+                f"RobotParams.caster_trail = {self.caster_trail}: expected < |caster_x - d| = "
+                f"{reach:.6g} m (a longer trail swings the contact past the CoM and the robot "
+                "tips)")
+        if not self.caster_mass < self.m - 2 * self.wheel_mass:
+            raise ParameterError(f"RobotParams.caster_mass = {self.caster_mass}: expected < "
+                                 f"m - 2 wheel_mass = {self.m - 2 * self.wheel_mass} kg")
+
     # ---- derived quantities -------------------------------------------------------------
     @property
+    def swivel(self) -> bool:
+        """True with the swivel caster (its fork and wheel are bodies of their own)."""
+        return self.caster == "swivel"
+
+    def swivel_parts(self) -> tuple[tuple[float, float, float, float, float, float, float], ...]:
+        """The swivel caster's fork and wheel as (mass, x, y, z, Ixx, Iyy, Izz), positions in
+        the chassis frame (A at wheel-centre height, the caster trailing: swivel angle 0),
+        inertias about each part's own CoM [kg, m, kg m^2]. Empty for the ball.
+
+        Fork: half of ``caster_mass``, a solid box trail x 0.03 m x drop centred between the
+        pivot and the axle. Wheel: the other half, a solid disc of radius r, CASTER_WHEEL_WIDTH
+        wide, its axle along y.
+        """
+        if not self.swivel:
+            return ()
+        half = 0.5 * self.caster_mass
+        pz = self.caster_mount_height - self.R  # pivot, chassis frame
+        a, b, c = max(self.caster_trail, 0.01), 0.03, self.caster_fork_drop
+        fork = (half, self.caster_x - self.caster_trail / 2, 0.0, pz - c / 2,
+                half * (b * b + c * c) / 12, half * (a * a + c * c) / 12,
+                half * (a * a + b * b) / 12)
+        r, w = self.caster_radius, CASTER_WHEEL_WIDTH
+        diam = half * (3 * r * r + w * w) / 12
+        wheel = (half, self.caster_x - self.caster_trail, 0.0, pz - c, diam, 0.5 * half * r * r,
+                 diam)
+        return fork, wheel
+
+    @property
     def chassis_mass(self) -> float:
-        """Chassis (with caster) mass m - 2 m_w [kg]."""
+        """Chassis mass m - 2 m_w [kg] (the ball caster's in it; a swivel caster's not)."""
+        if self.swivel:
+            return self.m - 2 * self.wheel_mass - self.caster_mass
         return self.m - 2 * self.wheel_mass
 
     @property
     def chassis_com_x(self) -> float:
-        """Chassis CoM ahead of the axle [m], so that the whole robot's CoM is at d."""
+        """Chassis CoM ahead of the axle [m], so that the whole robot's CoM is at d (with a
+        swivel caster, trailing: swivel angle 0)."""
+        if self.swivel:
+            parts = sum(pm * px for pm, px, *_ in self.swivel_parts())
+            return (self.m * self.d - parts) / self.chassis_mass
         return self.m * self.d / self.chassis_mass
 
     @property
@@ -148,7 +256,10 @@ class RobotParams:
         I = Izz_c + m_c (x_c - d)^2 + 2 (I_w,diam + m_w (d^2 + L^2))   (parallel-axis theorem)
         """
         wheels = 2 * (self.wheel_diameter_inertia + self.wheel_mass * (self.d**2 + self.L**2))
-        return self.I - self.chassis_mass * (self.chassis_com_x - self.d) ** 2 - wheels
+        izz = self.I - self.chassis_mass * (self.chassis_com_x - self.d) ** 2 - wheels
+        for pm, px, py, _, _, _, pzz in self.swivel_parts():  # (with a swivel caster)
+            izz -= pzz + pm * ((px - self.d) ** 2 + py**2)
+        return izz
 
     @property
     def wheel_inertia_effective(self) -> float:

@@ -78,6 +78,10 @@ def build_spec(params: RobotParams, scene: Path = SCENE_XML, *,
         bias[2] = -p.kt * p.kb / p.Ra
         motor.biasprm = bias
         motor.ctrlrange = [-p.supply_voltage, p.supply_voltage]
+    if p.swivel:  # the ball geom gives way to a swivel hinge, fork and wheel (issue 19)
+        from twmr_mj.swivel import add_swivel_caster
+
+        add_swivel_caster(spec, p)
     return spec
 
 

@@ -24,8 +24,16 @@ Keys (``[section] key``, unit, RobotParams field; ``ROBOT_KEYS`` is the one defi
              track               [m]       wheel separation, 2 L (centre to centre)
              mass                [kg]      one driven wheel (a solid disc)
              width               [m]       one driven wheel (its inertia about a diameter)
-    [caster] x                   [m]       caster contact ahead of the axle (negative: behind)
-             radius              [m]       ball radius
+    [caster] x                   [m]       caster contact ahead of the axle (negative: behind);
+                                           a swivel caster's swivel axis
+             radius              [m]       ball radius, or a swivel caster's wheel radius
+             kind                          "ball" (frictionless, default) or "swivel"
+             trail               [m]       swivel: pivot to wheel axle, horizontal (optional)
+             mount_height        [m]       swivel: pivot above the floor (optional)
+             fork_drop           [m]       swivel: pivot to wheel axle, vertical (optional)
+             mass                [kg]      swivel: fork and wheel (optional)
+             rolling_resistance  [-]       swivel: rolling-resistance coefficient (optional)
+             swivel_damping      [N m s/rad] swivel: swivel bearing damping (optional)
     [motor] resistance           [ohm]     Ra
             inductance           [H]       La: only 0 is modelled (optional, 0)
             torque_constant      [N m/A]   kt
@@ -58,7 +66,7 @@ from pathlib import Path
 from typing import Any
 
 from twmr_mj import paths
-from twmr_mj.params import ParameterError, RobotParams
+from twmr_mj.params import CASTERS, ParameterError, RobotParams
 
 
 class RobotFileError(ValueError):
@@ -106,6 +114,15 @@ ROBOT_KEYS: tuple[Key, ...] = (
     Key("caster", "x", "caster_x", "m", "any",
         "caster contact ahead of the axle (negative: behind)"),
     Key("caster", "radius", "caster_radius", "m", "positive", "caster ball radius"),
+    *(Key("caster", key, f"caster_{key}", unit, "nonneg", f"swivel caster: {doc}",
+          getattr(RobotParams(), f"caster_{key}"))
+      for key, unit, doc in (
+          ("trail", "m", "pivot to wheel axle, horizontal"),
+          ("mount_height", "m", "pivot above the floor"),
+          ("fork_drop", "m", "pivot to wheel axle, vertical"),
+          ("mass", "kg", "fork and wheel"),
+          ("rolling_resistance", "1", "rolling-resistance coefficient"),
+          ("swivel_damping", "N m s/rad", "swivel bearing damping"))),
     Key("motor", "resistance", "Ra", "ohm", "positive", "armature resistance"),
     Key("motor", "inductance", "La", "H", "zero", "armature inductance (a static motor)", 0.0),
     Key("motor", "torque_constant", "kt", "N m/A", "positive", "torque constant"),
@@ -121,8 +138,10 @@ ROBOT_KEYS: tuple[Key, ...] = (
 SIMULATION_KEYS = ("physics_dt",)
 SECTIONS = (*dict.fromkeys(k.section for k in ROBOT_KEYS), "simulation")
 TEXT_KEYS = ("name", "description")
+CASTER_KIND = "kind"  # [caster] kind = "ball" | "swivel": RobotParams.caster, the one text key
 _BY_FIELD = {k.field: k for k in ROBOT_KEYS}
-assert set(_BY_FIELD) == {f.name for f in fields(RobotParams)}, "a RobotParams field unmapped"
+assert set(_BY_FIELD) | {"caster"} == {f.name for f in fields(RobotParams)}, \
+    "a RobotParams field unmapped"
 
 _EXPECT = {"positive": "a finite number > 0", "nonneg": "a finite number >= 0",
            "any": "a finite number", "zero": "0 (only a static motor, La = 0, is modelled)"}
@@ -167,11 +186,18 @@ def params_from_dict(data: Mapping[str, Any], where: str) -> RobotParams:
                                  f"got {value!r}")
         known = [k.key for k in ROBOT_KEYS if k.section == name] if name != "simulation" \
             else list(SIMULATION_KEYS)
+        if name == "caster":
+            known.append(CASTER_KIND)
         for key in value:
             if key not in known:
                 raise RobotFileError(f"{where}: unknown key '{name}.{key}'; expected one of "
                                      f"{', '.join(f'{name}.{k}' for k in known)}")
-    values: dict[str, float] = {}
+    values: dict[str, Any] = {}
+    kind = data.get("caster", {}).get(CASTER_KIND, "ball")
+    if kind not in CASTERS:
+        raise RobotFileError(f"{where}: key 'caster.{CASTER_KIND}' = {kind!r}: expected one of "
+                             f"{', '.join(repr(c) for c in CASTERS)}")
+    values["caster"] = kind
     for k in ROBOT_KEYS:
         table = data.get(k.section, {})
         if k.key not in table:
@@ -209,7 +235,12 @@ def params_to_dict(params: RobotParams, name: str = "", description: str = "") -
     if description:
         out["description"] = description
     for k in ROBOT_KEYS:
+        if k.field.startswith("caster_") and k.field not in ("caster_x", "caster_radius") \
+                and not params.swivel:
+            continue  # a ball caster's file has no swivel keys (as before issue 19)
         out.setdefault(k.section, {})[k.key] = k.to_file(getattr(params, k.field))
+    if params.swivel:
+        out["caster"][CASTER_KIND] = params.caster
     return out
 
 

@@ -87,7 +87,7 @@ class Scenario:
     def plant_params(self) -> RobotParams:
         """The MuJoCo plant's parameters: nominal with ``plant_change`` applied."""
         if self.robot is None:
-            return RobotParams(**dict(self.plant_change))
+            return RobotParams().with_(**dict(self.plant_change))
         return self.robot.params.with_(**dict(self.plant_change))
 
     @property

@@ -33,7 +33,7 @@ def _params_from_sets(sets: Sequence[str], base: RobotParams | None = None) -> R
     """RobotParams (``base``, default the thesis's) with ``name=value`` overrides from
     ``--param``."""
     known = RobotParams.__dataclass_fields__
-    changes: dict[str, float] = {}
+    changes: dict[str, Any] = {}
     for item in sets:
         name, sep, value = item.partition("=")
         if not sep:
@@ -41,6 +41,9 @@ def _params_from_sets(sets: Sequence[str], base: RobotParams | None = None) -> R
         if name not in known:
             raise UsageError(f"--param {name}: unknown parameter; expected one of "
                              f"{', '.join(known)}")
+        if name == "caster":  # the one text field: ball | swivel (RobotParams checks it)
+            changes[name] = value
+            continue
         try:
             changes[name] = float(value)
         except ValueError:
