@@ -26,6 +26,9 @@ def add_parser(sub: Any) -> None:
     val.add_argument("--robot", metavar="FILE",
                      help="check this robot: a robot file (.toml, twmr_mj.robot) or a shipped "
                           "one's name (default: the thesis's); --param changes it further")
+    val.add_argument("--drift", action="store_true",
+                     help="run the drift diagnostic instead (straight line, circle, spin, "
+                          "reversal; ball and swivel caster: twmr_mj.drift)")
     val.set_defaults(func=run)
 
 
@@ -60,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     plot_dir = writable_dir(args.plot) if args.plot else None
     if robot is not None and not args.json:
         print(f"robot {robot.name} ({robot.source})")
+    if args.drift:
+        return _drift(params, args.json)
     report = validation.run_suite(params, model=args.model, seed=args.seed,
                                   timestep=robot.physics_dt if robot else None)
     if args.json:
@@ -70,3 +75,17 @@ def run(args: argparse.Namespace) -> int:
         for path in validation.write_plots(report, plot_dir):
             print(f"wrote {path}", file=sys.stderr)
     return 0 if report.passed else 1
+
+
+def _drift(params: RobotParams, as_json: bool) -> int:
+    """``--drift``: the drift diagnostic's table (or JSON); exit 1 if the ball's bounds fail."""
+    from twmr_mj import drift
+
+    results = drift.run_drift(params)
+    if as_json:
+        print(dumps({"bounds": drift.BALL_BOUNDS,
+                     "casters": {r.caster: {**r.figures, "warnings": r.warnings,
+                                            "failures": r.failures()} for r in results}}))
+    else:
+        print(drift.table(results))
+    return 1 if any(r.failures() for r in results) else 0
