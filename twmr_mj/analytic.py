@@ -151,9 +151,20 @@ def body_accelerations(
     return (force + p.m * p.d * w * w) / m_v, (moment - p.m * p.d * v * w) / m_w
 
 
+def caster_wheel_torques(v: float, w: float, p: RobotParams) -> tuple[float, float]:
+    """The swivel caster's rolling resistance as the wheel-torque pair it is equivalent to
+    [N m]: its generalised force (Q_v, Q_w) of ``twmr_mj.caster.drag`` (eq C2) enters the
+    reduced dynamics as (tau_R + tau_L) / R = Q_v and L (tau_R - tau_L) / R = Q_w, so
+    tau_R,L = R (Q_v +- Q_w / L) / 2. (0, 0) for the ball caster."""
+    from twmr_mj import caster
+
+    q_v, q_w = caster.drag(v, w, p)
+    return 0.5 * p.R * (q_v + q_w / p.L), 0.5 * p.R * (q_v - q_w / p.L)
+
+
 def dynamics(
     t: float, state: NDArray[np.float64], u: NDArray[np.float64], p: RobotParams,
-    model: Model = "precise",
+    model: Model = "precise", caster_drag: bool | None = None,
 ) -> NDArray[np.float64]:
     """State derivative of the analytic plant driven by armature voltages.
 
@@ -163,6 +174,8 @@ def dynamics(
         u: armature voltages ``[V_R, V_L]`` [V], clipped to the supply.
         p: parameters.
         model: ``"precise"`` or ``"simplified"``.
+        caster_drag: add the swivel caster's rolling resistance (``caster_wheel_torques``,
+            issue 19); None: with the swivel caster (``p.caster == "swivel"``), not the ball.
 
     Returns:
         d(state)/dt, same layout.
@@ -171,6 +184,10 @@ def dynamics(
     v, w = wheel_to_body(phr, phl, p.R, p.L)
     tau_r = motor_torque(float(u[0]), phr, p) - p.wheel_damping * phr
     tau_l = motor_torque(float(u[1]), phl, p) - p.wheel_damping * phl
+    if p.swivel if caster_drag is None else caster_drag:
+        drag_r, drag_l = caster_wheel_torques(v, w, p)
+        tau_r += drag_r
+        tau_l += drag_l
     v_dot, w_dot = body_accelerations(v, w, tau_r, tau_l, p, model)
     phr_dot, phl_dot = body_to_wheel(v_dot, w_dot, p.R, p.L)
     return np.array([v * math.cos(theta), v * math.sin(theta), w, phr, phl, phr_dot, phl_dot])

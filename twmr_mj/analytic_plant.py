@@ -134,6 +134,10 @@ class AnalyticPlant:
         if motors_on:
             tau_r += analytic.motor_torque(volt[0], phr, p)
             tau_l += analytic.motor_torque(volt[1], phl, p)
+        if p.swivel:  # the swivel caster's rolling resistance (analytic.caster_wheel_torques)
+            drag_r, drag_l = analytic.caster_wheel_torques(v, w, p)
+            tau_r += drag_r
+            tau_l += drag_l
         # a world force F on the chassis: its component along the heading is a wheel-torque
         # pair F R / 2 each (the lateral part is held by the no-slip constraint)
         f_long = force[0] * math.cos(th) + force[1] * math.sin(th)

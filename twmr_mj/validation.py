@@ -270,7 +270,12 @@ def steady_speed_error(plant: Plant, voltage: float = 6.0, duration: float = 10.
     motor model's closed form ``analytic.steady_state_wheel_speed``."""
     prog = Program("steady", lambda t: (voltage, voltage))
     trace, _ = run_mujoco(plant, prog, duration, sample_every=1000)
-    expected = analytic.steady_state_wheel_speed(voltage, plant.params)
+    if plant.params.swivel:  # with the caster's rolling resistance (twmr_mj.caster)
+        from twmr_mj import caster
+
+        expected = caster.steady_straight_wheel_speed(voltage, plant.params)
+    else:
+        expected = analytic.steady_state_wheel_speed(voltage, plant.params)
     measured = 0.5 * (trace.wheel_r[-1] + trace.wheel_l[-1])
     return abs(measured - expected) / abs(expected)
 
@@ -284,6 +289,7 @@ class Report:
     programs: list[ProgramResult]
     ramp: float = 0.0
     timestep: float = 0.001
+    caster: str = "ball"
 
     @property
     def passed(self) -> bool:
@@ -296,10 +302,13 @@ class Report:
             "ramp_s": self.ramp,
             "timestep_s": self.timestep,
             "checks": [c.as_dict() for c in self.checks],
+            **({} if self.caster == "ball" else {"caster": self.caster}),
         }
 
     def table(self) -> str:
         lines = [f"MuJoCo vs analytic ({self.model} model), 10 s open-loop voltage programs"
+                 + (f", {self.caster} caster (analytic: with its rolling resistance)"
+                    if self.caster != "ball" else "")
                  + (f" (ramped in over {self.ramp:.3g} s to keep traction)" if self.ramp else "")
                  + (f", MuJoCo step {1000 * self.timestep:g} ms" if self.timestep != 0.001
                     else ""),
@@ -344,7 +353,8 @@ def run_suite(params: RobotParams | None = None, model: Model = "precise",
                         mass_matrix_error(plant, model), BOUND_MASS_MATRIX_REL, "1"))
     checks.append(Check("steady wheel speed vs closed form (6 V)", steady_speed_error(plant),
                         BOUND_STEADY_SPEED_REL, "1"))
-    return Report(model, checks, results, ramp, float(plant.model.opt.timestep))
+    return Report(model, checks, results, ramp, float(plant.model.opt.timestep),
+                  plant.params.caster)
 
 
 def write_plots(report: Report, out_dir: Path) -> list[Path]:
