@@ -113,7 +113,7 @@ def test_every_key_has_a_unit_and_a_doc() -> None:
     unitless_numbers = {k.path for k in leaf_keys()
                         if k.rule.type_name == "number" and k.unit == UNITLESS}
     assert unitless_numbers == {"ekf.gate", "faults.dropout_probability",
-                                "faults.outlier_probability"}
+                                "faults.outlier_probability", "caster.rolling_resistance"}
 
 
 def test_paths_are_unique_and_tables_come_before_their_keys() -> None:

@@ -79,16 +79,17 @@ class Scenario:
     faults: Mapping[str, float] = field(default_factory=lambda: MappingProxyType(
         dict(DEFAULTS["faults"])))
     robot: robot_mod.Robot | None = None  # None: the thesis's robot, RobotParams()
+    caster: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
     def nominal_params(self) -> RobotParams:
-        """The robot's parameters: the controllers' model (``plant_change`` not applied)."""
-        return RobotParams() if self.robot is None else self.robot.params
+        """The robot's parameters: the controllers' model (``plant_change`` not applied), with
+        the scenario's ``[caster]`` (the controllers use none of its numbers)."""
+        base = RobotParams() if self.robot is None else self.robot.params
+        return base.with_(**caster_fields(self.caster)) if self.caster else base
 
     def plant_params(self) -> RobotParams:
         """The MuJoCo plant's parameters: nominal with ``plant_change`` applied."""
-        if self.robot is None:
-            return RobotParams().with_(**dict(self.plant_change))
-        return self.robot.params.with_(**dict(self.plant_change))
+        return self.nominal_params().with_(**dict(self.plant_change))
 
     @property
     def robot_name(self) -> str:
@@ -127,10 +128,25 @@ class Scenario:
             # the thesis's robot is the default and left out (the dict is as before); another
             # goes inline, so that a worker without the file system rebuilds it
             **({} if self.robot is None else {"robot": robot_mod.robot_to_dict(self.robot)}),
+            **({"caster": dict(self.caster)} if self.caster else {}),  # as before without one
         }
 
 
 _REPLACED = ("trajectory_params",)
+
+
+def caster_fields(caster: Mapping[str, Any]) -> dict[str, Any]:
+    """A scenario's ``[caster]`` table as RobotParams fields: kind -> caster, trail ->
+    caster_trail, ..."""
+    return {"caster" if k == "kind" else f"caster_{k}": v for k, v in caster.items()}
+
+
+def _caster_terms(message: str) -> str:
+    """'RobotParams.caster_trail = ...' -> 'caster.trail (RobotParams.caster_trail) = ...'."""
+    import re
+
+    return re.sub(r"RobotParams\.caster_?(\w*)",
+                  lambda m: f"caster.{m.group(1) or 'kind'} ({m.group(0)})", message)
 SLIP_KEYS = ("vx", "vx_start", "vx_end", "vy", "vy_start", "vy_end")
 
 
@@ -363,6 +379,11 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
     noise_std = [float(v) for v in sensors["pose_noise_std"]]
     if sensors["noise_power"] > 0:
         noise_std = [math.sqrt(sensors["noise_power"] / sensors["noise_sample_time"])] * 3
+    caster = dict(data.get("caster", {}))
+    try:
+        nominal = nominal.with_(**caster_fields(caster))
+    except ParameterError as exc:
+        raise ScenarioError(f"{where}: key 'caster': {_caster_terms(str(exc))}") from None
     try:
         nominal.with_(**dict(data["plant_change"]))
     except ParameterError as exc:
@@ -397,6 +418,7 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         friction=(float(data["friction"]["right"]), float(data["friction"]["left"])),
         faults=MappingProxyType({k: float(v) for k, v in data["faults"].items()}),
         robot=robot,
+        caster=MappingProxyType({k: v if k == "kind" else float(v) for k, v in caster.items()}),
     )
     try:
         scenario.make_reference()

@@ -43,6 +43,7 @@ from twmr_mj.checks import (
     integer,
     one_of,
 )
+from twmr_mj.params import CASTERS
 
 CONTROLLERS = ("bsmc", "bfsmc", "pi")
 ESTIMATORS = ("ekf", "measurement", "truth")
@@ -227,6 +228,20 @@ SCHEMA: tuple[Key, ...] = (
         ("Ra", "ohm", "armature resistance"), ("kt", "N m/A", "motor torque constant"),
         ("kb", "V s/rad", "motor back-EMF constant"), ("wheel_mass", "kg", "one wheel's mass"),
         ("supply_voltage", "V", "armature voltage limit"))),
+    _t("caster", "the robot's caster (issue 19; models/twmr/README.md): every key defaults to "
+                 "the robot's own (the thesis's: a frictionless ball; its swivel numbers in "
+                 "brackets); the MuJoCo plant builds it, the analytic one adds its rolling "
+                 "resistance, the controllers never see it"),
+    Key("caster.kind", one_of(CASTERS), ABSENT, UNITLESS,
+        "ball (frictionless) or swivel (hinge, trail, rolling wheel) [ball]"),
+    *(Key(f"caster.{k}", NONNEG, ABSENT, unit, doc) for k, unit, doc in (
+        ("trail", "m", "swivel: pivot to wheel axle, horizontal; < |caster_x - d| [0.03]"),
+        ("mount_height", "m", "swivel: pivot above the floor; = fork_drop + the wheel radius "
+                              "[0.065]"),
+        ("fork_drop", "m", "swivel: pivot to wheel axle, vertical [0.04]"),
+        ("mass", "kg", "swivel: fork and wheel, inside the robot's mass [0.1]"),
+        ("rolling_resistance", UNITLESS, "swivel: rolling-resistance coefficient c_rr [0.015]"),
+        ("swivel_damping", "N m s/rad", "swivel: swivel bearing damping [1e-4]"))),
     _t("friction", "Coulomb friction torque on each wheel (5.4.4.3)"),
     _nonneg("friction.right", 0.0, "N m", "right wheel"),
     _nonneg("friction.left", 0.0, "N m", "left wheel"),
