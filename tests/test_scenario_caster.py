@@ -73,3 +73,15 @@ def test_bad_caster_in_the_cli_exits_2_with_one_line(
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
     assert "caster.mount_height" in err and "not touch the floor" in err
+
+
+def test_the_study_takes_the_swivel_caster_as_a_plant_variant() -> None:
+    """``twmr-mj study --set caster.kind='"swivel"'``: every planned run carries the caster
+    (planning only; the runs are the scenario's)."""
+    from twmr_mj.study import core
+
+    cfg = core.StudyConfig(experiments=("circle",), overrides=('caster.kind="swivel"',),
+                           quick=True, pareto=False, discretisation=False).validate()
+    tasks = core.plan_study(cfg).tasks
+    assert tasks and all(t.scenario["caster"] == {"kind": "swivel"} for t in tasks)
+    assert scenario.from_dict(tasks[0].scenario, "task").plant_params().caster == "swivel"

@@ -153,6 +153,8 @@ def fit_circle(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, f
 
 def straight(plant: Plant, voltage: float = 6.0, duration: float = 10.0,
              swivel_angle: float = 0.0, key: str = "straight") -> dict[str, float]:
+    """Equal voltages [V] from rest: the largest lateral offset of A from its start line and
+    the largest heading change, each per metre travelled (module docstring, ``straight``)."""
     a = _run(plant, [(duration, voltage, voltage)], swivel_angle=swivel_angle)
     x, y, th = a[:, 1], a[:, 2], a[:, 3]
     dist = float(np.sum(np.hypot(np.diff(x), np.diff(y))))
@@ -168,6 +170,8 @@ def straight_turned(plant: Plant) -> dict[str, float]:
 
 def circle(plant: Plant, v_right: float = 6.0, v_left: float = 4.0, duration: float = 80.0,
            settle: float = 30.0) -> dict[str, float]:
+    """Constant voltages [V]: the circle fitted to A's path after ``settle`` [s] against the
+    kinematic radius from the mean wheel speeds, and the centre's drift per whole lap."""
     a = _run(plant, [(duration, v_right, v_left)])
     s = a[a[:, 0] >= settle]
     _, _, radius = fit_circle(s[:, 1], s[:, 2])
@@ -191,6 +195,8 @@ def spin_creep_closed_form(w: float, p: RobotParams) -> float:
 
 
 def spin(plant: Plant, voltage: float = 6.0, duration: float = 30.0) -> dict[str, float]:
+    """V_R = -V_L = ``voltage``: A's forward creep over the last 2 s against the closed form
+    at the measured yaw rate (``twmr_mj.caster.spin_creep``: with the swivel's drag)."""
     from twmr_mj import caster
 
     a = _run(plant, [(duration, voltage, -voltage)])
@@ -222,6 +228,8 @@ def caster_lateral_force(plant: Plant) -> float:
 
 def reversal(plant: Plant, voltage: float = 12.0, ratio: float = 11.5 / 12.0,
              half: float = 3.0) -> dict[str, float]:
+    """(V, ratio V) for ``half`` [s], then reversed: the caster's peak lateral force after the
+    reversal and the heading kick against the analytic plant (module docstring)."""
     from twmr_mj import validation
 
     def program(t: float) -> tuple[float, float]:
