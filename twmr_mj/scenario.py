@@ -147,6 +147,8 @@ def _caster_terms(message: str) -> str:
 
     return re.sub(r"RobotParams\.caster_?(\w*)",
                   lambda m: f"caster.{m.group(1) or 'kind'} ({m.group(0)})", message)
+
+
 SLIP_KEYS = ("vx", "vx_start", "vx_end", "vy", "vy_start", "vy_end")
 
 
