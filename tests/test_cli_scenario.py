@@ -139,7 +139,7 @@ def _rows(text: str) -> dict[str, list[float]]:
         for label in ("bsmc (ours)", "bfsmc (ours)", "pi (ours)", "improvement %",
                       "bsmc (thesis)", "bfsmc (thesis)", "thesis impr. %"):
             if line.startswith(label):
-                rows[label] = [float(v) for v in line[len(label):].split()]
+                rows[label] = [float(v) for v in line[len(label):].split() if v != "*"]
     return rows
 
 

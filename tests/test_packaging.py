@@ -170,7 +170,7 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path: Path) -> None:
     cli = [sys.executable, "-m", "twmr_mj.cli"]
     listed = _run([*cli, "list"], elsewhere, site)
     assert listed.returncode == 0, listed.stderr
-    assert [line.split()[0] for line in listed.stdout.splitlines() if line.strip()] == shipped
+    assert [line.split()[0] for line in listed.stdout.splitlines()[1:] if line.strip()] == shipped
     run = _run([*cli, "scenario", "circle", "--duration", "1"], elsewhere, site)
     assert run.returncode == 0, run.stderr
     assert str(site / "twmr_mj" / "_scenarios" / "circle.toml") in run.stdout

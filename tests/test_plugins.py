@@ -82,7 +82,7 @@ def one_line_exit_2(proc: subprocess.CompletedProcess[str]) -> str:
 def test_an_installed_plugin_is_listed_and_runs_by_name(site: Path, tmp_path: Path) -> None:
     listed = cli("list", "--controllers", site=site, cwd=tmp_path)
     assert listed.returncode == 0, listed.stderr
-    rows = {line.split()[0]: line for line in listed.stdout.splitlines()}
+    rows = {line.split()[0]: line for line in listed.stdout.splitlines()[1:]}
     assert list(rows)[:3] == ["bsmc", "bfsmc", "pi"]
     assert "toy" in rows and "toyctl:Toy" in rows["toy"]
     run = cli("scenario", "circle", "--duration", "2", "--controller", "toy", "--json",

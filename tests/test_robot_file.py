@@ -474,5 +474,5 @@ def test_sweep_of_a_robot_file_is_the_same_on_both_engines(tmp_path: Path) -> No
 def test_cli_validate_and_list_robots() -> None:
     code, out, _ = _cli(["list", "--robots"])
     assert code == 0
-    names = [line.split()[0] for line in out.splitlines()]
+    names = [line.split()[0] for line in out.splitlines()[1:]]
     assert names == ["turtlebot3_burger", "twmr"]

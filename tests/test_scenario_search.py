@@ -103,7 +103,9 @@ def test_list_reports_a_broken_user_file_and_exits_2(tmp_path: Path) -> None:
 def test_list_without_search_path_is_unchanged() -> None:
     code, out, _ = _cli(["list"])
     assert code == 0
-    assert [ln.split()[0] for ln in out.splitlines()] == scenario.list_scenarios()
+    header, *rows = out.splitlines()
+    assert header.split() == ["scenario", "trajectory", "duration", "description"]
+    assert [ln.split()[0] for ln in rows] == scenario.list_scenarios()
     assert not any(ln.startswith("#") for ln in out.splitlines())
 
 

@@ -31,12 +31,27 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def version() -> str:
+    """The installed distribution's version (its metadata), else the package's."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("twmr-mj")
+    except metadata.PackageNotFoundError:
+        from twmr_mj import __version__
+
+        return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="twmr-mj",
         description="Trajectory tracking of a three-wheeled mobile robot on MuJoCo "
-                    "(backstepping + sliding-mode / fuzzy sliding-mode control).")
-    sub = parser.add_subparsers(dest="command", required=True)
+                    "(backstepping + sliding-mode / fuzzy sliding-mode control).",
+        epilog="Start with `twmr-mj list` (the scenarios) and `twmr-mj scenario spiral`; "
+               "`twmr-mj COMMAND --help` explains a command.")
+    parser.add_argument("--version", action="version", version=f"twmr-mj {version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
         importlib.import_module(f"twmr_mj.commands.{name}").add_parser(sub)
     return parser
@@ -45,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is None:  # bare `twmr-mj`: what it can do, not an error without usage
+        parser.print_help(sys.stderr)
+        return 2
     try:
         code: int = args.func(args)
     except (UsageError, ParameterError, ScenarioError, RobotFileError) as exc:

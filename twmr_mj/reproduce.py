@@ -171,6 +171,35 @@ def _write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out
     return figs
 
 
+def thesis_note(where: str) -> str:
+    """The note of a thesis row: where its numbers are and what they are."""
+    return (f"{where}: one Simulink run from one start; no reaching, steady-state or "
+            "chattering numbers published")
+
+
+def study_note(n_pairs: int, n_draws: int, fails: dict[str, int]) -> str:
+    """The note of a study row: what the means are over, and the failures by reason
+    (``StudyResult.failures``: stopped / saturated > half the run / steady error > 5 cm)."""
+    text = f"mean over the {n_pairs} of {n_draws} draws where neither failed"
+    if n_pairs == 0:
+        text = f"no valid pair of {n_draws} draws: not ranked"
+    words = {"stopped": "stopped early", "saturated": "saturated > half the run",
+             "steady-state": "steady error > 5 cm"}
+    if fails:
+        text += "; failed: " + ", ".join(f"{k} {words.get(why, why)}"
+                                         for why, k in sorted(fails.items()))
+    else:
+        text += "; no run failed"
+    return text
+
+
+def analytic_note(stop: str) -> str:
+    """The note of a thesis-style analytic row: one run, ideal torques, how it ended."""
+    ended = f"stopped: {stop.replace('|', '/')}" if stop else "completed"
+    return ("one run from the scenario's start; ideal torques, no motor or supply limit "
+            f"(saturated [s] is 0 by construction); {ended}")
+
+
 def _short_holds(study: Any, protocol: str, experiment: str) -> str:
     """A few words: does the thesis's claim hold here (from the IAE interval)?"""
     from twmr_mj.study import experiments as exps
@@ -274,7 +303,10 @@ def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[
         if th:
             for c in ("bsmc", "bfsmc"):
                 md.append(f"| thesis (Simulink, one run) | {c.upper()} | "
-                          + " | ".join(_fmt(v) for v in th[c]) + " | | | | | |")
+                          + " | ".join(_fmt(v) for v in th[c])
+                          + f" | | | | | {thesis_note(e.where)} |")
+        n_draws = len(study.plan.design.draws())
+        fails_by = study.failures("shared", name)
         for c in ("bsmc", "bfsmc"):
             vals = []
             for m in ("itae", "iae", "ise", "reach_iae", "ss_iae", "chattering",
@@ -282,16 +314,14 @@ def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[
                 r = _row(study, "shared", name, m)
                 vals.append(_fmt(getattr(r.stats, f"mean_{c}")) if r else "-")
             r = _row(study, "shared", name, "iae")
-            n = f"mean of {r.stats.n} valid pairs" if r else ""
-            fails = getattr(r.stats, f"failures_{c}") if r else 0
-            note = n + (f"; {fails} failed runs" if fails else "")
+            note = study_note(r.stats.n if r else 0, n_draws, fails_by.get(c, {}))
             md.append(f"| MuJoCo, study | {c.upper()} | " + " | ".join(vals) + f" | {note} |")
         for c in ("bsmc", "bfsmc"):
             res = results.get(Job(name, c, "analytic"))
             if res is None:
                 continue
             m = res["metrics"]
-            note = res["stop"].replace("|", "/") if res["stop"] else ""
+            note = analytic_note(res["stop"])
             md.append(f"| {PHYSICS['analytic'][1]}, one run | {c.upper()} | "
                       + " | ".join(_fmt(m.get(k, math.nan)) for k in
                                    ("itae", "iae", "ise", "reach_iae", "ss_iae", "chattering",

@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 from twmr_mj import paths
+from twmr_mj.names import did_you_mean
 from twmr_mj.params import ParameterError, RobotParams
 
 
@@ -228,8 +229,10 @@ def resolve_robot(name_or_path: str, base: Path | None = None) -> Path:
         return path
     candidate = paths.models_dir() / f"{name_or_path}.toml"
     if not candidate.is_file():
-        raise RobotFileError(f"{name_or_path}: no robot of that name; expected one of "
-                             f"{', '.join(list_robots()) or 'none'} or a path to a .toml file")
+        known = list_robots()
+        raise RobotFileError(f"{name_or_path}: no robot of that name"
+                             f"{did_you_mean(name_or_path, known)}; expected one of "
+                             f"{', '.join(known) or 'none'} or a path to a .toml file")
     return candidate
 
 

@@ -26,6 +26,7 @@ from twmr_mj import paths, plugins, references
 from twmr_mj import robot as robot_mod
 from twmr_mj import scenario_schema as schema
 from twmr_mj.checks import NUMBER
+from twmr_mj.names import did_you_mean
 from twmr_mj.params import ParameterError, RobotParams
 from twmr_mj.scenario_schema import (
     CONTROLLERS,
@@ -226,8 +227,10 @@ def resolve_path(name_or_path: str, search: Sequence[str | Path] = ()) -> Path:
         candidate = folder / f"{name_or_path}.toml"
         if candidate.is_file():
             return candidate
-    raise ScenarioError(f"{name_or_path}: no scenario of that name; expected one of "
-                        f"{', '.join(list_scenarios(search))} or a path to a .toml file")
+    known = list_scenarios(search)
+    raise ScenarioError(f"{name_or_path}: no scenario of that name"
+                        f"{did_you_mean(name_or_path, known)}; expected one of "
+                        f"{', '.join(known)} or a path to a .toml file")
 
 
 def list_scenarios(search: Sequence[str | Path] = ()) -> list[str]:
@@ -253,9 +256,11 @@ def _robot_value(value: Any, base: Path | None) -> Any:
 
 
 def load(name_or_path: str, overrides: Sequence[str] = (),
-         search: Sequence[str | Path] = ()) -> Scenario:
+         search: Sequence[str | Path] = (), *, overrides_from: str = "--set") -> Scenario:
     """Load, override (``--set``) and validate a scenario; a name is looked up in ``search``
-    (a user's folders) before the shipped ``scenarios/``."""
+    (a user's folders) before the shipped ``scenarios/``. ``overrides_from`` names where the
+    overrides came from in an error (``--set``, or the flags the command line turned into
+    overrides, e.g. ``--duration -1``)."""
     path = resolve_path(name_or_path, search)
     where = str(path)
     try:
@@ -269,7 +274,7 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
         raw["robot"] = _with_where(where, _robot_value, raw["robot"], path.parent)
     if overrides:
         raw = _apply_overrides(raw, overrides)
-        _validate_scenario(raw, f"{where} (with --set)")
+        _validate_scenario(raw, f"{where} (with {overrides_from})")
         if "robot" in raw:  # a --set robot=FILE: relative to the working folder
             raw["robot"] = _with_where(where, _robot_value, raw["robot"], None)
     base = DEFAULTS

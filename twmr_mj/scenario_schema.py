@@ -43,6 +43,7 @@ from twmr_mj.checks import (
     integer,
     one_of,
 )
+from twmr_mj.names import suggest
 
 CONTROLLERS = ("bsmc", "bfsmc", "pi")
 ESTIMATORS = ("ekf", "measurement", "truth")
@@ -296,8 +297,10 @@ def validate(data: Mapping[str, Any], tree: Mapping[str, Any], where: str,
     for key, value in data.items():
         path = f"{prefix}{key}"
         if key not in tree:
-            raise ScenarioError(f"{where}: unknown key {path!r}; expected one of "
-                                f"{', '.join(prefix + k for k in tree)}")
+            hint = suggest(key, list(tree))  # the last part only: the prefix is shared
+            raise ScenarioError(f"{where}: unknown key {path!r}"
+                                f"{'' if hint is None else f' (did you mean {prefix + hint!r}?)'}"
+                                f"; expected one of {', '.join(prefix + k for k in tree)}")
         entry = tree[key]
         if isinstance(entry, dict):
             if not isinstance(value, Mapping):

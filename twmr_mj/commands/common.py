@@ -69,12 +69,23 @@ class Progress:
 
 
 def load_scenario(args: argparse.Namespace, controller: str | None = None) -> Scenario:
+    """The scenario the run options describe: the file, ``--set`` and the flags that are
+    scenario keys (``--controller``, ``--duration``, ``--seed``, ``--robot``). An error names
+    the flags that were given (``circle.toml (with --duration -1)``), not ``--set`` alone.
+
+    With ``controller`` (compare runs several) that controller is run and ``--controller`` is
+    not read; without it, a ``--set gains.X...`` for a controller the run does not use is an
+    error (it would change nothing)."""
     overrides = list(args.set)
+    given = ["--set"] if args.set else []
     for flag, key in ((args.controller if controller is None else controller, "controller"),
                       (args.duration, "duration"), (args.seed, "seed"),
                       (args.robot, "robot")):
         if flag is not None:
             overrides.append(f"{key}={json.dumps(flag)}")
+            if key != "controller" or controller is None:
+                given.append(f"--{key} {flag:g}" if isinstance(flag, float)
+                             else f"--{key} {flag}")
     if args.robot is not None:  # its own error line before the scenario's
         from twmr_mj import robot as robot_mod
 
@@ -82,7 +93,45 @@ def load_scenario(args: argparse.Namespace, controller: str | None = None) -> Sc
             robot_mod.load_robot(args.robot)
         except RobotFileError as exc:
             raise UsageError(f"--robot {args.robot}: {exc}") from None
-    return scenario_mod.load(args.scenario, overrides, search=args.scenario_dirs)
+    sc = scenario_mod.load(args.scenario, overrides, search=args.scenario_dirs,
+                           overrides_from=" and ".join(given) or "--set")
+    if controller is None:
+        check_gain_sets(args.set, [sc.controller])
+    return sc
+
+
+OUTER_GAINS = "backstepping"
+"""The gain table every controller with the thesis's outer loop reads (eq 4.18)."""
+
+
+def check_gain_sets(sets: Sequence[str], controllers: Sequence[str]) -> None:
+    """Refuse a ``--set gains.X.k=v`` for a controller X that the run does not use (it would
+    be accepted and change nothing): X must be the outer loop's ``backstepping`` or one of
+    ``controllers``' own tables (a plug-in's is its name or class name). A table that is no
+    controller's is left to the scenario's validator (unknown key, with a suggestion).
+
+    Raises:
+        UsageError: naming the ``--set``, the controllers that run and the tables they read.
+    """
+    from twmr_mj import plugins
+
+    tables = {OUTER_GAINS}
+    for c in controllers:
+        tables.add(c)
+        if not plugins.is_builtin(c):
+            tables.add(c.rpartition(":")[2])
+    for item in sets:
+        key = item.partition("=")[0].strip()
+        parts = key.split(".")
+        if (parts[0] == "gains" and len(parts) >= 2 and parts[1] not in tables
+                and parts[1] in plugins.available()):
+            which = (f"controller {controllers[0]}, which does" if len(controllers) == 1 else
+                     f"controllers {', '.join(controllers)}, which do")
+            own = ", ".join(f"gains.{t}" for t in sorted(tables - {OUTER_GAINS}))
+            raise UsageError(
+                f"--set {item}: the run uses {which} not read gains.{parts[1]} (it would "
+                f"change nothing); the gains read are {own} and the outer loop's "
+                f"gains.{OUTER_GAINS}; to run {parts[1]}, give --controller {parts[1]}")
 
 
 def add_search_option(p: argparse.ArgumentParser) -> None:
@@ -116,13 +165,16 @@ def controller_arg(value: str) -> str:
     """``--controller``: a built-in, an installed plug-in or package.module:Class (checked
     here, so a bad one is argparse's one-line error, exit 2)."""
     from twmr_mj import plugins
+    from twmr_mj.names import CONTROLLER_WORDS, did_you_mean
 
     if plugins.is_builtin(value):
         return value
     if ":" not in value and value not in plugins.entry_points():
         raise argparse.ArgumentTypeError(
-            f"invalid choice: {value!r} (choose from {', '.join(plugins.available())} "
-            "or give package.module:Class)")
+            f"invalid choice: {value!r}"
+            f"{did_you_mean(value, plugins.available(), CONTROLLER_WORDS)} (choose from "
+            f"{', '.join(plugins.available())} or give package.module:Class; bfsmc is the "
+            "fuzzy sliding-mode controller, bsmc the sliding-mode one, pi the PI baseline)")
     try:
         plugins.resolve(value)
     except plugins.PluginError as exc:
@@ -142,20 +194,41 @@ def run_one(sc: Scenario, want_trace: bool,
     return result
 
 
+def offset_text(sc: Scenario) -> str:
+    """The start offset of a run in words: the robot's pose minus the reference's at t = 0."""
+    x, y, th = sc.initial_offset
+    return (f"initial offset x {x:g} m, y {y:g} m, theta {th:g} rad (position error at "
+            f"t = 0: {math.hypot(x, y):.4g} m)")
+
+
+COUNTS_LEGEND = (
+    "legend: EKF updates / rejected = pose measurements fused / refused by the NIS gate",
+    "  (an outlier or a jump); prediction-only = control steps without a new measurement",
+    "  (odometry alone); saturated = control steps a wheel's voltage was clipped at its",
+    "  supply limit ({steps} control steps of {dt:g} ms in the run)")
+"""The legend printed under the counts of a run (``format_metrics``)."""
+
+
 def format_metrics(result: RunResult) -> str:
+    """A run's metrics with units, its start offset and its counts with a legend."""
     m = result.metrics
     c = result.counts
     sc = result.scenario
     robot = "" if sc.robot is None else f", robot {sc.robot_name} ({sc.robot.source})"
     lines = [f"scenario {sc.name} ({sc.source}): {sc.controller} + {sc.estimator}, "
-             f"{sc.plant} plant, {sc.duration:g} s, seed {sc.seed}{robot}"]
+             f"{sc.plant} plant, {sc.duration:g} s, seed {sc.seed}{robot}",
+             f"  {offset_text(sc)}"]
     names = (("itae", "ITAE [m s^2]"), ("iae", "IAE [m s]"), ("ise", "ISE [m^2 s]"),
              ("mse", "MSE [m^2]"), ("heading_iae", "heading IAE [rad s]"),
              ("max_error", "max error [m]"), ("effort", "effort int tau^2 [N^2 m^2 s]"),
              ("chattering", "chattering TV(tau)/T [N m/s]"),
              ("saturation_time", "saturation time [s]"))
+    e0 = math.hypot(*sc.initial_offset[:2])
     for key, label in names:
-        lines.append(f"  {label:<32} {m[key]:.6g}")
+        note = ""
+        if key == "max_error" and e0 > 0 and math.isclose(m[key], e0, rel_tol=1e-6):
+            note = "  (the initial offset: the error never grew beyond it)"
+        lines.append(f"  {label:<32} {m[key]:.6g}{note}")
     lines.append(f"  {'EKF updates / rejected':<32} {c['ekf_updates']} / {c['ekf_rejected']}")
     lines.append(f"  {'EKF prediction-only steps':<32} {c['ekf_predict_only']}")
     if c["dropped_measurements"] or c["outliers_injected"]:
@@ -163,6 +236,11 @@ def format_metrics(result: RunResult) -> str:
                      f"{c['dropped_measurements']} / {c['outliers_injected']}")
     lines.append(f"  {'saturated steps right / left':<32} {c['saturated_steps_right']} / "
                  f"{c['saturated_steps_left']}")
+    t_end = sc.duration if result.completed or not math.isfinite(result.t_stop) \
+        else result.t_stop
+    steps = round(t_end / sc.control_dt)
+    legend = [row.format(steps=steps, dt=1000 * sc.control_dt) for row in COUNTS_LEGEND]
+    lines += ["  " + row for row in legend]
     if not result.completed:
         lines.append(f"  (partial: {result.stop_reason})")
     return "\n".join(lines)

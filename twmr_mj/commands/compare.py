@@ -11,9 +11,11 @@ from typing import TYPE_CHECKING, Any
 
 from twmr_mj.commands.common import (
     add_run_options,
+    check_gain_sets,
     controller_arg,
     dumps,
     load_scenario,
+    offset_text,
     run_one,
     stop_code,
 )
@@ -23,10 +25,22 @@ if TYPE_CHECKING:
     from twmr_mj.loop import RunResult
 
 
+DESCRIPTION = """\
+Run one scenario with each built-in inner loop (BSMC, BFSMC, the PI baseline) and every
+installed plug-in controller, from the same start and with the same noise, and print the
+Table 5.1 / 5.2 layout: ITAE, IAE, ISE and the time saturated per controller, the improvement
+of BFSMC over BSMC (eq 5.3: (BSMC - BFSMC) / BSMC x 100; positive means BFSMC's index is
+lower, i.e. better) and the thesis's rows. --plot writes the controllers' runs overlaid
+(x-y, tracking error, v and omega, wheel torques and voltages with their limits, sliding
+surfaces)."""
+
+
 def add_parser(sub: Any) -> None:
     """Register ``compare``."""
-    cmp_ = sub.add_parser("compare", help="BSMC vs BFSMC (and the PI baseline, and every "
-                                          "installed plug-in controller) on one scenario")
+    cmp_ = sub.add_parser(
+        "compare", description=DESCRIPTION,
+        help="BSMC vs BFSMC (and the PI baseline, and every installed plug-in controller) on "
+             "one scenario")
     add_run_options(cmp_, with_controller=False)
     cmp_.add_argument("--controller", dest="extra_controllers", action="append", default=[],
                       type=controller_arg, metavar="CONTROLLER",
@@ -44,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     stopped = []
     code = 0
     controllers = _compare_controllers(args.extra_controllers)
+    check_gain_sets(args.set, controllers)
     scenarios = [load_scenario(args, c) for c in controllers]
     outputs = Outputs.open(args, scenarios, list(controllers))
     with outputs:
@@ -64,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
     thesis = thesis_mod.TABLE_5_1.get(sc.trajectory)
     if args.json:
         doc = {"scenario": sc.name, "runs": {c: r.summary() for c, r in results.items()},
-               "improvement_pct": dict(zip(keys, imp, strict=True)), "thesis": thesis}
+               "improvement_pct": dict(zip(keys, imp, strict=True)),
+               "improvement_convention": IMPROVEMENT_SIGN, "thesis": thesis}
         print(dumps(doc))
     else:
         _print_table(results, imp, thesis)
@@ -72,6 +88,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"twmr-mj: {line}", file=sys.stderr)
     outputs.linger()
     return code
+
+
+IMPROVEMENT_SIGN = ("improvement (eq 5.3) = (BSMC - BFSMC) / BSMC x 100 %: > 0 BFSMC lower "
+                    "(better), < 0 BFSMC worse")
+"""The sign convention of every improvement figure ``compare`` prints."""
 
 
 def _print_table(results: dict[str, RunResult], imp: Sequence[float],
@@ -90,13 +111,17 @@ def _print_table(results: dict[str, RunResult], imp: Sequence[float],
         print(f"{c + ' (ours)':<{width}} {m['itae']:>11.4g} {m['iae']:>11.4g} "
               f"{m['ise']:>11.4g} "
               f"{m['saturation_time']:>14.3f}{partial}")
-    print(f"{'improvement %':<{width}} {imp[0]:>11.2f} {imp[1]:>11.2f} {imp[2]:>11.2f}")
+    print(f"{'improvement % *':<{width}} {imp[0]:>11.2f} {imp[1]:>11.2f} {imp[2]:>11.2f}")
     if thesis:
         for c in ("bsmc", "bfsmc"):
             print(f"{c + ' (thesis)':<{width}} " + " ".join(f"{v:>11.4g}" for v in thesis[c]))
         timp = [improvement(b, f) for b, f in zip(thesis["bsmc"], thesis["bfsmc"],
                                                      strict=True)]
-        print(f"{'thesis impr. %':<{width}} {timp[0]:>11.2f} {timp[1]:>11.2f} {timp[2]:>11.2f}")
+        print(f"{'thesis impr. % *':<{width}} {timp[0]:>11.2f} {timp[1]:>11.2f} "
+              f"{timp[2]:>11.2f}")
+    print(f"* {IMPROVEMENT_SIGN}")
+    print("  units: ITAE [m s^2], IAE [m s], ISE [m^2 s]")
+    print(f"  {offset_text(sc)}")
 
 
 def _compare_controllers(extra: Sequence[str]) -> list[str]:
@@ -118,6 +143,7 @@ def _compare_markdown(results: dict[str, RunResult]) -> str:
     if "bsmc" in results and "bfsmc" in results:
         imp = [improvement(results["bsmc"].metrics[k], results["bfsmc"].metrics[k])
                for k in keys[:3]]
-        lines += ["", "BFSMC improvement over BSMC (eq 5.3): "
-                  + ", ".join(f"{k.upper()} {v:.2f} %" for k, v in zip(keys, imp, strict=False))]
+        lines += ["", "BFSMC improvement over BSMC: "
+                  + ", ".join(f"{k.upper()} {v:.2f} %" for k, v in zip(keys, imp, strict=False))
+                  + f" ({IMPROVEMENT_SIGN})"]
     return "\n".join(lines)

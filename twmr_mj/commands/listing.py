@@ -4,18 +4,27 @@ controllers, the robot files or the scenario keys (the schema's table)."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.commands.common import add_search_option
-from twmr_mj.scenario import ScenarioError
+from twmr_mj.scenario import Scenario, ScenarioError
+
+DESCRIPTION = """\
+List what there is to run: the scenarios (name, trajectory, duration, description; with
+--scenarios DIR each folder in lookup order and what it shadows), the controllers
+(--controllers), the robot files (--robots) or every key a scenario file may hold with its
+type, default, unit and range (--keys)."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``list``."""
-    lst = sub.add_parser("list", help="list the scenarios (or, with --controllers, the "
-                                      "controllers: built-in and installed plug-ins)")
+    lst = sub.add_parser(
+        "list", description=DESCRIPTION,
+        help="list the scenarios (or, with --controllers, the controllers: built-in and "
+             "installed plug-ins)")
     lst.add_argument("--controllers", action="store_true",
                      help="list the controllers instead (entry-point group "
                           "twmr_mj.controllers)")
@@ -28,6 +37,22 @@ def add_parser(sub: Any) -> None:
     lst.set_defaults(func=run)
 
 
+SCENARIO_HEADER = ("scenario", "trajectory", "duration", "description")
+"""The columns of the scenario list."""
+
+
+def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    """Lines of a plain table: a header, then the rows; every column but the last as wide
+    as its widest cell (a long name widens its column instead of overflowing it)."""
+    widths = [max(len(r[i]) for r in (header, *rows)) for i in range(len(header) - 1)]
+    return ["  ".join(f"{c:<{w}}" for c, w in zip(r[:-1], widths, strict=True)) + "  " + r[-1]
+            for r in (header, *rows)]
+
+
+def _scenario_row(name: str, sc: Scenario, robot: str = "") -> tuple[str, str, str, str]:
+    return (name, sc.trajectory, f"{sc.duration:g} s", sc.description + robot)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.keys:
         print_keys()
@@ -35,44 +60,50 @@ def run(args: argparse.Namespace) -> int:
     if args.robots:
         from twmr_mj import robot as robot_mod
 
-        for name in robot_mod.list_robots():
-            r = robot_mod.load_robot(name)
-            print(f"{name:<24} {r.params.m:>7.4g} kg  R {r.params.R:<6g} m  "
-                  f"track {2 * r.params.L:<6g} m  {r.description}")
+        robots = [(name, robot_mod.load_robot(name)) for name in robot_mod.list_robots()]
+        print("\n".join(table(("robot", "mass", "wheel R", "track", "description"),
+                              [(name, f"{r.params.m:.4g} kg", f"{r.params.R:g} m",
+                                f"{2 * r.params.L:g} m", r.description) for name, r in robots])))
         return 0
     if args.controllers:
         from twmr_mj import plugins
 
         installed = plugins.entry_points()
-        for name in plugins.available():
-            where = f"plug-in {installed[name]}" if name in installed else "built-in"
-            print(f"{name:<24} {where}")
+        print("\n".join(table(("controller", "kind"), [
+            (name, f"plug-in {installed[name]}" if name in installed else "built-in")
+            for name in plugins.available()])))
         return 0
     if not args.scenario_dirs:
-        for name in scenario_mod.list_scenarios():
-            sc = scenario_mod.load(name)
-            print(f"{name:<24} {sc.trajectory:<10} {sc.duration:>6g} s  {sc.description}")
+        rows = [_scenario_row(name, scenario_mod.load(name))
+                for name in scenario_mod.list_scenarios()]
+        print("\n".join(table(SCENARIO_HEADER, rows)))
         return 0
     # with --scenarios: each folder in lookup order; a name found earlier shadows later ones,
     # and a file that does not load is listed with its error (exit 2 at the end)
     seen: dict[str, Path] = {}
     failed = 0
+    lines: list[tuple[str, ...]] = []  # ("#", folder) or a row
     for folder, files in scenario_mod.scenario_files(args.scenario_dirs):
-        print(f"# {folder}" + ("" if folder != scenario_mod.SCENARIO_DIR else " (shipped)"))
+        lines.append(("#", f"# {folder}" + ("" if folder != scenario_mod.SCENARIO_DIR
+                                             else " (shipped)")))
         for f in files:
             if f.stem in seen:
-                print(f"{f.stem:<24} (shadowed by {seen[f.stem]})")
+                lines.append((f.stem, "-", "-", f"(shadowed by {seen[f.stem]})"))
                 continue
             seen[f.stem] = f
             try:
                 sc = scenario_mod.load(str(f))
             except ScenarioError as exc:
                 failed += 1
-                print(f"{f.stem:<24} (does not load: {exc})")
+                lines.append((f.stem, "-", "-", f"(does not load: {exc})"))
                 continue
             robot = "" if sc.robot is None else f"  [robot {sc.robot_name}]"
-            print(f"{f.stem:<24} {sc.trajectory:<10} {sc.duration:>6g} s  "
-                  f"{sc.description}{robot}")
+            lines.append(_scenario_row(f.stem, sc, robot))
+    cells = [r for r in lines if r[0] != "#"]
+    formatted = iter(table(SCENARIO_HEADER, cells))
+    print(next(formatted))
+    for line in lines:
+        print(line[1] if line[0] == "#" else next(formatted))
     return 2 if failed else 0
 
 

@@ -9,11 +9,17 @@ from typing import Any
 from twmr_mj.commands.common import UsageError
 from twmr_mj.commands.outputs import add_recording_options, check_serve_flags, positive_rate
 
+DESCRIPTION = """\
+Open a recording written by --save (.rrd) or --record (.mcap) in the rerun viewer, serve it
+headless, or convert an .mcap to .rrd (--to). A torn .mcap (a killed run's .partial) is read
+up to its last complete chunk with --recover."""
+
 
 def add_parser(sub: Any) -> None:
     """Register ``replay``."""
-    rep = sub.add_parser("replay", help="open a recording (.rrd or .mcap) in the viewer, or "
-                                        "convert it to .rrd")
+    rep = sub.add_parser(
+        "replay", description=DESCRIPTION,
+        help="open a recording (.rrd or .mcap) in the viewer, or convert it to .rrd")
     rep.add_argument("file", help="an .rrd or .mcap recording (the kind is read from the file)")
     rep.add_argument("--recover", action="store_true",
                      help="read a truncated MCAP (a run that was killed) up to the cut")

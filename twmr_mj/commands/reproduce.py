@@ -9,10 +9,18 @@ from typing import Any
 
 from twmr_mj.commands.common import UsageError, writable_dir
 
+DESCRIPTION = """\
+Run the thesis's chapter 5 on the physics engine: the comparison study on every chapter-5
+experiment (both inner loops behind one shared outer loop, on the same draws, verdicts from
+95 % intervals), one example run per experiment and controller on MuJoCo and on the
+thesis-style analytic plant, and a report.md with figures and the thesis's numbers beside
+ours. About 6 minutes on 2 cores (--quick: a smoke test of about a minute)."""
+
 
 def add_parser(sub: Any) -> None:
     """Register ``reproduce``."""
-    rep = sub.add_parser("reproduce", help="run every chapter-5 experiment, write a report")
+    rep = sub.add_parser("reproduce", description=DESCRIPTION,
+                         help="run every chapter-5 experiment, write a report")
     rep.add_argument("--out", default="reproduce", metavar="DIR",
                      help="folder for report.md and its figures (default: ./reproduce)")
     rep.add_argument("--workers", type=int, default=2, help="processes (default 2)")

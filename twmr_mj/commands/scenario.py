@@ -17,10 +17,18 @@ from twmr_mj.commands.common import (
 )
 from twmr_mj.commands.outputs import Outputs, add_recording_options
 
+DESCRIPTION = """\
+Run one scenario (a name from `twmr-mj list` or a path to a .toml) on the MuJoCo robot and
+print its tracking metrics with units, the initial offset and the counts of the EKF and the
+actuator. Flags override the file's keys (--controller, --duration, --seed, --robot, --set
+KEY=VALUE); --plot writes the run's figures; the recording options view or record it. Exit
+0 completed, 2 bad input, 3 the run stopped early."""
+
 
 def add_parser(sub: Any) -> None:
     """Register ``scenario``."""
-    p = sub.add_parser("scenario", help="run one scenario and print its metrics")
+    p = sub.add_parser("scenario", description=DESCRIPTION,
+                         help="run one scenario and print its metrics")
     add_run_options(p)
     p.add_argument("--plot", metavar="DIR", help="write the thesis's figures (PNG) into DIR")
     add_recording_options(p)

@@ -12,11 +12,21 @@ from twmr_mj.commands.batching import add_batch_options_no_duration
 from twmr_mj.commands.common import UsageError, dumps, writable_dir
 from twmr_mj.scenario import ScenarioError
 
+DESCRIPTION = """\
+BSMC against BFSMC as an experiment: per experiment both inner loops behind one shared outer
+loop on the same draws (the zero offset and a Latin hypercube of initial offsets, each with
+several noise seeds), the mean paired difference BFSMC - BSMC with a cluster-bootstrap
+interval and a verdict, failures flagged and never ranked, reaching phase and steady state
+apart; optional Pareto and control-period sweeps. Writes report.md, forest and Pareto
+figures, study.json and runs.csv. About 7.5 minutes on 2 cores for every experiment."""
+
 
 def add_parser(sub: Any) -> None:
     """Register ``study``."""
-    st = sub.add_parser("study", help="BSMC vs BFSMC on the same draws (offsets x noise seeds):"
-                                      " paired differences, intervals, verdicts, a report")
+    st = sub.add_parser(
+        "study", description=DESCRIPTION,
+        help="BSMC vs BFSMC on the same draws (offsets x noise seeds): paired differences, "
+             "intervals, verdicts, a report")
     st.add_argument("experiments", nargs="*", metavar="EXPERIMENT",
                     help="experiments to run (default: all; names in twmr_mj/study/"
                          "experiments.py)")

@@ -13,13 +13,22 @@ from twmr_mj.commands.batching import (
     batch_scenario,
     open_batch_executor,
 )
-from twmr_mj.commands.common import UsageError, dumps, writable_file
+from twmr_mj.commands.common import UsageError, check_gain_sets, dumps, writable_file
+from twmr_mj.names import CONTROLLER_WORDS, did_you_mean
+
+DESCRIPTION = """\
+Monte Carlo robustness: N draws of the plant (mass, inertia, wheel friction), the pose noise
+and the disturbance, each run with every controller named, on a process pool or a Dask
+cluster. Prints percentiles of ITAE and IAE and the failures per controller and writes a box
+plot. About 1-2 s per 10 runs per core after the first batch run's compile."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``sweep``."""
-    sw = sub.add_parser("sweep", help="Monte Carlo robustness: N draws of the plant, noise "
-                                      "and disturbance, every controller")
+    sw = sub.add_parser(
+        "sweep", description=DESCRIPTION,
+        help="Monte Carlo robustness: N draws of the plant, noise and disturbance, every "
+             "controller")
     sw.add_argument("scenario", help="a name from scenarios/ or a path to a scenario file")
     sw.add_argument("-n", "--draws", type=int, default=100, help="number of draws (default 100)")
     sw.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
@@ -47,7 +56,9 @@ def _sweep(args: argparse.Namespace) -> int:
     for c in controllers:
         if c not in scenario_mod.CONTROLLERS:
             raise UsageError(f"--controllers {args.controllers}: {c!r} is not one of "
-                             f"{', '.join(scenario_mod.CONTROLLERS)}")
+                             f"{', '.join(scenario_mod.CONTROLLERS)}"
+                             f"{did_you_mean(c, scenario_mod.CONTROLLERS, CONTROLLER_WORDS)}")
+    check_gain_sets(args.set, controllers)
     tuned: dict[str, dict[str, dict[str, float]]] = {}
     for path in args.gains:
         gf = gains.load_gains(path)

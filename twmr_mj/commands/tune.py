@@ -14,16 +14,24 @@ from twmr_mj.commands.batching import (
     batch_scenario,
     open_batch_executor,
 )
-from twmr_mj.commands.common import UsageError, dumps, writable_file
+from twmr_mj.commands.common import UsageError, check_gain_sets, dumps, writable_file
+from twmr_mj.names import CONTROLLER_WORDS, did_you_mean
+
+DESCRIPTION = """\
+Tune an inner loop's gains by particle swarm optimisation: every particle runs every scenario
+named, the cost is the summed index (ITAE by default, optionally plus a weighted effort),
+runs go to a process pool or a Dask cluster. Writes a gains TOML (for --gains or a scenario's
+gains_file), the convergence figure and its JSON, and a checkpoint that --resume continues."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``tune``."""
-    tn = sub.add_parser("tune", help="PSO-tune a controller's gains on one or more scenarios")
+    tn = sub.add_parser("tune", description=DESCRIPTION,
+                         help="PSO-tune a controller's gains on one or more scenarios")
     tn.add_argument("scenarios", nargs="+", metavar="SCENARIO",
                     help="names or paths; with several, the cost is summed over them")
-    tn.add_argument("--controller", choices=("bsmc", "bfsmc"),
-                    help="inner loop to tune (default: the first scenario's)")
+    tn.add_argument("--controller", type=_tunable,
+                    help="inner loop to tune: bsmc or bfsmc (default: the first scenario's)")
     tn.add_argument("--cost", default="itae", help="itae (default), iae, ise or mse")
     tn.add_argument("--effort-weight", type=float, default=0.0, metavar="W",
                     help="add W x control effort int tau^2 dt to the cost (default 0)")
@@ -45,6 +53,19 @@ def add_parser(sub: Any) -> None:
                     help="continue from the checkpoint beside --out")
     add_batch_options(tn)
     tn.set_defaults(func=run)
+
+
+TUNABLE = ("bsmc", "bfsmc")
+"""The inner loops ``tune`` searches the gains of (the sliding-mode ones)."""
+
+
+def _tunable(value: str) -> str:
+    """``--controller`` of tune: bsmc or bfsmc, with a hint for a near miss."""
+    if value in TUNABLE:
+        return value
+    raise argparse.ArgumentTypeError(
+        f"invalid choice: {value!r}{did_you_mean(value, TUNABLE, CONTROLLER_WORDS)} (choose "
+        "from bsmc, bfsmc: the sliding-mode and the fuzzy sliding-mode inner loop)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,6 +116,7 @@ def _config(args: argparse.Namespace) -> Any:
 
     controller = args.controller or scenario_mod.load(args.scenarios[0], args.set,
                                                       search=args.scenario_dirs).controller
+    check_gain_sets(args.set, [controller])
     vec = gains.gain_vector(controller)
     vec = vec.with_bounds(
         gains.parse_vector(args.lb, "lb") if args.lb else None,

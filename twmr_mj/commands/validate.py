@@ -3,18 +3,27 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 from twmr_mj.commands.common import UsageError, dumps, writable_dir
-from twmr_mj.params import RobotParams
+from twmr_mj.names import did_you_mean
+from twmr_mj.params import ParameterError, RobotParams
+
+DESCRIPTION = """\
+Cross-check the MuJoCo model against the analytic Lagrange dynamics: both driven by the same
+six 10 s open-loop voltage programs; position, heading, wheel-speed and side-slip differences
+against their bounds, the reduced mass matrix and the steady wheel speed. Exit 0 when every
+check passes, 1 when one fails. --plot writes per program the two paths, the difference on a
+log axis with its bound, and the voltages."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``validate``."""
-    val = sub.add_parser("validate", help="cross-check the MuJoCo model against the analytic "
-                                          "Lagrange dynamics")
+    val = sub.add_parser("validate", description=DESCRIPTION,
+                         help="cross-check the MuJoCo model against the analytic Lagrange dynamics")
     val.add_argument("--model", choices=["precise", "simplified"], default="precise",
                      help="analytic model to compare with: precise (d != 0, wheel inertia; "
                           "default) or the thesis's simplified one (eq 3.35-3.38)")
@@ -39,13 +48,20 @@ def _params_from_sets(sets: Sequence[str], base: RobotParams | None = None) -> R
         if not sep:
             raise UsageError(f"--param {item}: expected NAME=VALUE")
         if name not in known:
-            raise UsageError(f"--param {name}: unknown parameter; expected one of "
-                             f"{', '.join(known)}")
+            raise UsageError(f"--param {name}: unknown parameter{did_you_mean(name, known)}; "
+                             f"expected one of {', '.join(known)}")
         try:
             changes[name] = float(value)
         except ValueError:
             raise UsageError(f"--param {name}={value}: expected a number") from None
-    return (base or RobotParams()).with_(**changes)
+    try:
+        return (base or RobotParams()).with_(**changes)
+    except ParameterError as exc:  # in the user's words: --param NAME, not the class's field
+        raise UsageError(_PARAM_FIELD.sub(r"--param \1", str(exc))) from None
+
+
+_PARAM_FIELD = re.compile(r"RobotParams\.(\w+)")
+"""A parameter named as the dataclass's field in ``ParameterError`` messages."""
 
 
 def run(args: argparse.Namespace) -> int:

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from twmr_mj import scenario
+from twmr_mj.names import did_you_mean
 from twmr_mj.study import experiments as exps
 from twmr_mj.study.design import Design, DesignError, Draw, make_design
 from twmr_mj.study.stats import Comparison, StatsError, check_confidence, compare_paired
@@ -147,8 +148,9 @@ class StudyConfig:
         names = self.experiments or tuple(avail)
         unknown = [n for n in names if n not in avail]
         if unknown:
+            hint = did_you_mean(unknown[0], avail) if len(unknown) == 1 else ""
             raise StudyError(f"unknown experiment{'s' if len(unknown) > 1 else ''} "
-                             f"{', '.join(unknown)}; expected one of {', '.join(avail)}")
+                             f"{', '.join(unknown)}{hint}; expected one of {', '.join(avail)}")
         if len(set(names)) != len(names):
             raise StudyError(f"experiments {' '.join(names)}: named twice")
         bad = [p for p in self.protocols if p not in PROTOCOLS]
