@@ -39,6 +39,49 @@ def writable_dir(path: str, flag: str = "--plot") -> Path:
     return p
 
 
+OUT_ROOT = Path("out")
+"""Where a command writes when the user names no place: ``out/COMMAND/`` in the working
+folder (``out/`` is git-ignored in the checkout), one folder per command."""
+
+
+def default_out(command: str) -> Path:
+    """The default output folder of ``command``: ``out/COMMAND``."""
+    return OUT_ROOT / command
+
+
+def output_dir(value: str | None, command: str, flag: str) -> Path:
+    """The folder the user gave with ``flag`` (checked as :func:`writable_dir`), or the
+    command's default ``out/COMMAND`` (checked up to its nearest existing folder; made when
+    the first file is written)."""
+    if value:
+        return writable_dir(value, flag)
+    target = default_out(command)
+    ancestor = target
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise UsageError(f"{flag}: the default output folder {target} cannot be made "
+                         f"({ancestor} is a file); give {flag} with another place")
+    if not os.access(ancestor, os.W_OK):
+        raise UsageError(f"{flag}: the default output folder {target} cannot be made "
+                         f"({ancestor} is not writable); give {flag} with another place")
+    return target
+
+
+def output_file(value: str | None, command: str, name: str, flag: str) -> Path:
+    """The file the user gave with ``flag`` (:func:`writable_file`), or ``name`` in the
+    command's default output folder (:func:`output_dir`)."""
+    if value:
+        return writable_file(value, flag)
+    return output_dir(None, command, flag) / name
+
+
+def say_default(path: Path, flag: str) -> None:
+    """Name the default output folder in the output (stderr), and how to choose another."""
+    print(f"twmr-mj: writing into {path}/ (the default output folder; {flag} chooses another)",
+          file=sys.stderr)
+
+
 def writable_file(path: str, flag: str) -> Path:
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")

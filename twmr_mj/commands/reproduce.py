@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from twmr_mj.commands.common import UsageError, writable_dir
+from twmr_mj.commands.common import UsageError, output_dir, say_default
 
 DESCRIPTION = """\
 Run the thesis's chapter 5 on the physics engine: the comparison study on every chapter-5
@@ -21,8 +21,8 @@ def add_parser(sub: Any) -> None:
     """Register ``reproduce``."""
     rep = sub.add_parser("reproduce", description=DESCRIPTION,
                          help="run every chapter-5 experiment, write a report")
-    rep.add_argument("--out", default="reproduce", metavar="DIR",
-                     help="folder for report.md and its figures (default: ./reproduce)")
+    rep.add_argument("--out", metavar="DIR",
+                     help="folder for report.md and its figures (default: out/reproduce/)")
     rep.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     rep.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                      help="run on this Dask scheduler instead of a local process pool")
@@ -52,9 +52,9 @@ def run(args: argparse.Namespace) -> int:
             check_scheduler(args.scheduler)
         except BatchError as exc:
             raise UsageError(str(exc)) from None
-    out = writable_dir(args.out, "--out")
+    out = output_dir(args.out, "reproduce", "--out")
     if (out / "report.md").exists() and not args.force:
-        raise UsageError(f"--out {args.out}: report.md exists there; use --force to replace it")
+        raise UsageError(f"--out {out}: report.md exists there; use --force to replace it")
     readme = Path(args.readme) if args.readme else None
     if readme is not None:
         if not readme.is_file():
@@ -70,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
         if v < 2:
             raise UsageError(f"{flag} {v}: expected an integer >= 2")
     overrides = ["duration=4"] if args.quick else []
+    if not args.out:
+        say_default(out, "--out DIR")
     start = time.perf_counter()
     path, table = reproduce.reproduce(out, workers=args.workers, n_offsets=offsets,
                                       n_seeds=seeds, seed=args.seed, engine=args.engine,

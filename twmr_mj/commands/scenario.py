@@ -11,9 +11,10 @@ from twmr_mj.commands.common import (
     dumps,
     format_metrics,
     load_scenario,
+    output_dir,
     run_one,
+    say_default,
     stop_code,
-    writable_dir,
 )
 from twmr_mj.commands.outputs import Outputs, add_recording_options
 
@@ -30,7 +31,8 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("scenario", description=DESCRIPTION,
                          help="run one scenario and print its metrics")
     add_run_options(p)
-    p.add_argument("--plot", metavar="DIR", help="write the thesis's figures (PNG) into DIR")
+    p.add_argument("--plot", metavar="DIR", nargs="?", const="",
+                   help="write the run's figures (PNG) into DIR (default: out/scenario/)")
     add_recording_options(p)
     p.set_defaults(func=run)
 
@@ -39,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from twmr_mj import plots
 
     sc = load_scenario(args)
-    plot_dir = writable_dir(args.plot) if args.plot else None
+    plot_dir = output_dir(args.plot, "scenario", "--plot") if args.plot is not None else None
     outputs = Outputs.open(args, [sc], [""])
     with outputs:
         result = run_one(sc, plot_dir is not None, outputs.recorders(""))
@@ -51,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
     if result.message:
         print(f"twmr-mj: {result.message}", file=sys.stderr)
     if plot_dir is not None and result.trace:
+        if not args.plot:
+            say_default(plot_dir, "--plot DIR")
         for path in plots.run_figures(result.trace, f"{sc.name} {sc.controller}", plot_dir,
                                       f"{sc.name}_{sc.controller}"):
             print(f"wrote {path}", file=sys.stderr)

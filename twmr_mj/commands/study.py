@@ -9,7 +9,7 @@ from typing import Any
 
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.commands.batching import add_batch_options_no_duration
-from twmr_mj.commands.common import UsageError, dumps, writable_dir
+from twmr_mj.commands.common import UsageError, dumps, output_dir, say_default
 from twmr_mj.scenario import ScenarioError
 
 DESCRIPTION = """\
@@ -30,9 +30,9 @@ def add_parser(sub: Any) -> None:
     st.add_argument("experiments", nargs="*", metavar="EXPERIMENT",
                     help="experiments to run (default: all; names in twmr_mj/study/"
                          "experiments.py)")
-    st.add_argument("--out", default="study", metavar="DIR",
+    st.add_argument("--out", metavar="DIR",
                     help="study folder for report.md, figures, study.json, runs.csv "
-                         "(default: ./study)")
+                         "(default: out/study/)")
     st.add_argument("--force", action="store_true", help="write into an existing folder")
     st.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     st.add_argument("--offsets", type=int, help="Latin-hypercube initial offsets besides the "
@@ -75,9 +75,9 @@ def run(args: argparse.Namespace) -> int:
     config = _config(args)
     try:
         plan = study.plan_study(config)
-        out = writable_dir(args.out, "--out")
+        out = output_dir(args.out, "study", "--out")
         if out.exists() and not args.force:
-            raise UsageError(f"--out {args.out}: the study folder exists; use --force to "
+            raise UsageError(f"--out {out}: the study folder exists; use --force to "
                              "write into it")
         engine = args.engine or "auto"
         pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine)
@@ -85,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         if isinstance(exc, ScenarioError):
             raise
         raise UsageError(str(exc)) from None
+    if not args.out:
+        say_default(out, "--out DIR")
     try:
         with pool:
             if args.retune:

@@ -13,7 +13,13 @@ from twmr_mj.commands.batching import (
     batch_scenario,
     open_batch_executor,
 )
-from twmr_mj.commands.common import UsageError, check_gain_sets, dumps, writable_file
+from twmr_mj.commands.common import (
+    UsageError,
+    check_gain_sets,
+    dumps,
+    output_file,
+    say_default,
+)
 from twmr_mj.names import CONTROLLER_WORDS, did_you_mean
 
 DESCRIPTION = """\
@@ -37,7 +43,7 @@ def add_parser(sub: Any) -> None:
     sw.add_argument("--gains", action="append", default=[], metavar="FILE.toml",
                     help="a gains file (from tune) for its controller; repeatable")
     sw.add_argument("--plot", metavar="FILE.png",
-                    help="box plot to write (default SCENARIO_sweep.png)")
+                    help="box plot to write (default out/sweep/SCENARIO_sweep.png)")
     add_batch_options(sw)
     sw.set_defaults(func=run)
 
@@ -72,7 +78,8 @@ def _sweep(args: argparse.Namespace) -> int:
     engine = args.engine
     draws = sweep.make_draws(args.draws, args.seed)
     tasks = sweep.prepare_tasks(bases, draws)
-    plot = writable_file(args.plot or f"{bases[controllers[0]]['name']}_sweep.png", "--plot")
+    plot = output_file(args.plot, "sweep", f"{bases[controllers[0]]['name']}_sweep.png",
+                       "--plot")
     with open_batch_executor(args) as handle:
         bar = batch.ProgressLine(f"sweep {args.scenario}", len(tasks))
         bar.log(f"sweep {args.scenario}: {args.draws} draws x {len(controllers)} controllers "
@@ -94,5 +101,8 @@ def _sweep(args: argparse.Namespace) -> int:
         print(result.table())
         for d in sweep.DISTRIBUTIONS:
             print(f"  drawn: {d.describe()}")
+    if not args.plot:
+        say_default(plot.parent, "--plot FILE.png")
+    plot.parent.mkdir(parents=True, exist_ok=True)
     print(f"wrote {sweep.box_plot(result, plot)}", file=sys.stderr)
     return 0

@@ -14,7 +14,13 @@ from twmr_mj.commands.batching import (
     batch_scenario,
     open_batch_executor,
 )
-from twmr_mj.commands.common import UsageError, check_gain_sets, dumps, writable_file
+from twmr_mj.commands.common import (
+    UsageError,
+    check_gain_sets,
+    dumps,
+    output_file,
+    say_default,
+)
 from twmr_mj.names import CONTROLLER_WORDS, did_you_mean
 
 DESCRIPTION = """\
@@ -47,7 +53,7 @@ def add_parser(sub: Any) -> None:
     tn.add_argument("--random-start", action="store_true",
                     help="do not put the scenario's current gains in the initial swarm")
     tn.add_argument("--out", metavar="FILE.toml",
-                    help="gains file to write (default SCENARIO_CONTROLLER.toml); the "
+                    help="gains file to write (default out/tune/SCENARIO_CONTROLLER.toml); the "
                          "convergence .png/.json and the checkpoint go beside it")
     tn.add_argument("--resume", action="store_true",
                     help="continue from the checkpoint beside --out")
@@ -81,13 +87,16 @@ def _tune(args: argparse.Namespace) -> int:
     config = _config(args)
     controller = config.vector.controller
     names = "+".join(config.names)
-    out = writable_file(args.out or f"{names}_{controller}.toml", "--out")
+    out = output_file(args.out, "tune", f"{names}_{controller}.toml", "--out")
     paths = tune.output_paths(out)
     if args.resume and not paths["checkpoint"].is_file():
         raise UsageError(f"--resume: no checkpoint at {paths['checkpoint']}")
     if args.resume:
         tune.check_checkpoint(paths["checkpoint"], config)  # one line before any worker
     command = "twmr-mj tune " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["tune"] else ""
+    if not args.out:
+        say_default(out.parent, "--out FILE.toml")
+    out.parent.mkdir(parents=True, exist_ok=True)
     # one tune per checkpoint (and so per set of outputs): a second one is refused
     with open_batch_executor(args) as handle, tune.CheckpointLock(paths["checkpoint"]):
         bar, progress = _progress(args, config, handle.description)

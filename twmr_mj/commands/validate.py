@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from twmr_mj.commands.common import UsageError, dumps, writable_dir
+from twmr_mj.commands.common import UsageError, dumps, output_dir, say_default
 from twmr_mj.names import did_you_mean
 from twmr_mj.params import ParameterError, RobotParams
 
@@ -28,7 +28,9 @@ def add_parser(sub: Any) -> None:
                      help="analytic model to compare with: precise (d != 0, wheel inertia; "
                           "default) or the thesis's simplified one (eq 3.35-3.38)")
     val.add_argument("--json", action="store_true", help="print one JSON object")
-    val.add_argument("--plot", metavar="DIR", help="write PNG overlays into DIR")
+    val.add_argument("--plot", metavar="DIR", nargs="?", const="",
+                     help="write per program the paths, their difference (log axis, with its "
+                          "bound) and the voltages as PNG into DIR (default: out/validate/)")
     val.add_argument("--seed", type=int, default=0, help="seed of the random voltage program")
     val.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="override a robot parameter, e.g. --param m=15")
@@ -70,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
 
     robot = robot_mod.load_robot(args.robot) if args.robot else None
     params = _params_from_sets(args.param, robot.params if robot else None)
-    plot_dir = writable_dir(args.plot) if args.plot else None
+    plot_dir = output_dir(args.plot, "validate", "--plot") if args.plot is not None else None
     if robot is not None and not args.json:
         print(f"robot {robot.name} ({robot.source})")
     report = validation.run_suite(params, model=args.model, seed=args.seed,
@@ -80,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(report.table())
     if plot_dir is not None:
+        if not args.plot:
+            say_default(plot_dir, "--plot DIR")
         for path in validation.write_plots(report, plot_dir):
             print(f"wrote {path}", file=sys.stderr)
     return 0 if report.passed else 1
