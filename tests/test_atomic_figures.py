@@ -51,10 +51,10 @@ def test_commit_moves_a_partial_file(tmp_path: Path) -> None:
 
 
 def _trace(n: int = 50) -> dict[str, np.ndarray]:
+    from twmr_mj.frames import FRAME_FIELDS
+
     t = np.linspace(0.0, 1.0, n)
-    names = ("x", "y", "theta", "x_r", "y_r", "theta_r", "x_hat", "y_hat", "x_e", "y_e",
-             "theta_e", "tau_r", "tau_l", "volt_r", "volt_l")
-    return {"t": t, **{k: np.sin(t + i) for i, k in enumerate(names)}}
+    return {**{k: np.sin(t + i) for i, k in enumerate(FRAME_FIELDS)}, "t": t}
 
 
 def test_run_figures_leave_pyplot_and_the_backend_alone(tmp_path: Path) -> None:
@@ -66,10 +66,12 @@ matplotlib.use("svg")
 import numpy as np
 from pathlib import Path
 from tests.test_atomic_figures import _trace
-from twmr_mj import plots
+from twmr_mj import plots, run_plots, scenario
 from twmr_mj.study.report import figure_style
 before = dict(matplotlib.rcParams)
-paths = plots.run_figures(_trace(), "t", Path({str(tmp_path)!r}), "run")
+ctx = run_plots.context(scenario.load("circle"), ["bsmc"])
+paths = run_plots.write_all({{"bsmc": _trace()}}, ctx, Path({str(tmp_path)!r}), "run")
+paths.append(plots.pose_figure(_trace(), "t", Path({str(tmp_path)!r}) / "run_pose.png"))
 with figure_style():
     fig, ax = plots.subplots(figsize=(3, 2))
     ax.plot([0, 1], [0, 1])
@@ -84,5 +86,5 @@ print(len(paths))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=root, check=False)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "3"
+    assert out.stdout.strip() == "6"  # xy, tracking, velocity, wheels, sliding, pose
     assert (tmp_path / "styled.png").stat().st_size > 500

@@ -19,7 +19,6 @@ Files: ``report.md`` and its figures, and the study's own report, JSON and CSV i
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
@@ -56,9 +55,9 @@ class Job:
     physics: str
 
 
-def run_job(job: Job) -> dict[str, Any]:
-    """One example run from the scenario's own start offset (a pure function of the job):
-    metrics, counts and a 10 ms trace."""
+def job_scenario(job: Job) -> scenario.Scenario:
+    """The scenario of an example run: the experiment's file and overrides, the controller,
+    and on the analytic plant the thesis's setting (ideal torques)."""
     from twmr_mj.study import experiments as exps
 
     e = exps.EXPERIMENTS[job.experiment] if job.experiment in exps.EXPERIMENTS else None
@@ -66,7 +65,13 @@ def run_job(job: Job) -> dict[str, Any]:
     overrides = [*(e.overrides if e is not None else ()), f"controller={job.controller}"]
     if job.physics == "analytic":  # the thesis's setting: ideal torques
         overrides.append(f'plant="{PHYSICS[job.physics][0]}"')
-    sc = scenario.load(name, overrides)
+    return scenario.load(name, overrides)
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """One example run from the scenario's own start offset (a pure function of the job):
+    metrics, counts and a 10 ms trace."""
+    sc = job_scenario(job)
     try:
         result = loop.run(sc, trace_every=0.01, physics=job.physics)
         stop = ""
@@ -101,9 +106,10 @@ def _fmt(v: float) -> str:
 
 def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
                   ) -> dict[str, list[str]]:
-    """Per experiment: x-y paths, tracking error and both wheel torques of the example runs
-    on MuJoCo (BSMC solid, BFSMC dashed, start and end marked); chattering in steady state
-    (figure 5.38); the EKF figure."""
+    """Per experiment: the example runs on MuJoCo, BSMC and BFSMC overlaid
+    (``run_plots.overview``: x-y with start and end, error on a log axis, v and omega against
+    the reference, both wheels' torques and voltages with their limits, windows shaded) and
+    their sliding surfaces; chattering in steady state (figure 5.38); the EKF figure."""
     from twmr_mj.study.report import figure_style
 
     with figure_style():
@@ -112,61 +118,67 @@ def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out:
 
 def _write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
                    ) -> dict[str, list[str]]:
-    from twmr_mj.plots import subplots
-    from twmr_mj.study.report import STYLE
+    from twmr_mj import plots, run_plots
 
     figs: dict[str, list[str]] = {}
     for e in names:
         tr = {c: results[Job(e, c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}
         if not all(tr.values()):
             continue
-        fig, ax = subplots(1, 3, figsize=(15, 4.4))
-        ref = tr["bsmc"]
-        ax[0].plot(ref["x_r"], ref["y_r"], color="0.6", lw=3, label="reference", zorder=1)
-        for c in ("bsmc", "bfsmc"):
-            t, st = tr[c], STYLE[c]
-            kw = {"color": st["color"], "linestyle": st["linestyle"], "label": st["label"]}
-            ax[0].plot(t["x"], t["y"], lw=1.2, zorder=2, **kw)
-            ax[0].plot(t["x"][0], t["y"][0], marker="o", color=st["color"], ms=6)
-            ax[0].plot(t["x"][-1], t["y"][-1], marker="s", color=st["color"], ms=6)
-            ax[1].semilogy(t["t"], np.maximum(t["e"], 1e-6), lw=1, **kw)
-            ax[2].plot(t["t"], t["tau_r"], lw=0.8, **{**kw, "label": f"{st['label']} tau_R"})
-            ax[2].plot(t["t"], t["tau_l"], lw=0.8, alpha=0.5,
-                       **{**kw, "label": f"{st['label']} tau_L"})
-        ax[0].set(xlabel="x [m]", ylabel="y [m]", title=f"{e}: x-y (o start, s end)")
-        ax[0].axis("equal")
-        ax[1].set(xlabel="t [s]", ylabel="position error e [m]", title="tracking error")
-        ax[2].set(xlabel="t [s]", ylabel="wheel torque [N m]", title="wheel torques")
-        for a in ax:
-            a.legend(loc="best")
-        fig.tight_layout()
-        name = f"{e}.png"
-        fig.savefig(out / name, dpi=110)
-        figs[e] = [name]
+        ctx = run_plots.context(job_scenario(Job(e, "bsmc", "mujoco")), list(tr),
+                                f"experiment {e}: example run from the scenario's start, "
+                                "MuJoCo")
+        plots.save(run_plots.overview(tr, ctx), out / f"{e}.png")
+        figs[e] = [f"{e}.png"]
+        fig_s = run_plots.sliding(tr, ctx)
+        if fig_s is not None:
+            plots.save(fig_s, out / f"{e}_sliding.png")
+            figs[e].append(f"{e}_sliding.png")
     if "circle" in names:  # figure 5.38: chattering on the circle, 2 s of steady state
-        fig, ax = subplots(figsize=(9, 3.6))
-        for c in ("bsmc", "bfsmc"):
-            t, st = results[Job("circle", c, "mujoco")]["trace"], STYLE[c]
-            window = (t["t"] >= 20) & (t["t"] <= 22)
-            ax.plot(t["t"][window], t["tau_r"][window], color=st["color"],
-                    linestyle=st["linestyle"], lw=1, label=f"{st['label']} tau_R")
-        ax.set(xlabel="t [s]", ylabel="tau_R [N m]",
-               title="circle: right wheel torque in steady state (figure 5.38's comparison)")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        fig.tight_layout()
-        fig.savefig(out / "chattering.png", dpi=110)
+        fig, axes = plots.subplots(2, 1, figsize=(10, 6.4), sharex=True, layout="constrained")
+        for ax, side, wheel in ((axes[0], "r", "right"), (axes[1], "l", "left")):
+            for c in ("bsmc", "bfsmc"):
+                t, st = results[Job("circle", c, "mujoco")]["trace"], plots.CONTROLLER_STYLE[c]
+                window = (t["t"] >= 20) & (t["t"] <= 22)
+                ax.plot(t["t"][window], t[f"tau_{side}"][window], color=st["color"],
+                        linestyle=st["linestyle"], lw=st["lw"], label=st["label"])
+            ax.set(ylabel=f"tau_{side.upper()} ({wheel} wheel) [N m]")
+        axes[1].set_xlabel("t [s]")
+        fig.suptitle("Chattering: wheel torques in steady state, t = 20-22 s (figure 5.38's "
+                     "comparison)\ncircle, 30 s, EKF pose, voltage plant, seed 0; example runs "
+                     "from the scenario's start (trace sampled every 10 ms)", fontsize=10)
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2,
+                   frameon=False)
+        plots.save(fig, out / "chattering.png")
         figs["chattering"] = ["chattering.png"]
-    fig, ax = subplots(1, 2, figsize=(12, 4.6))
-    for i, name in enumerate(EKF_CHECK):
+    ekf_runs = [*EKF_CHECK, *(["circle_noise_raw"] if Job("circle_noise_raw", "bsmc", "mujoco")
+                              in results else [])]
+    fig, ax = plots.subplots(1, len(ekf_runs), figsize=(5.2 * len(ekf_runs), 5.6),
+                             layout="constrained", squeeze=False)
+    for i, name in enumerate(ekf_runs):
         t = results[Job(name, "bsmc", "mujoco")]["trace"]
-        ax[i].plot(t["z_x"], t["z_y"], ".", ms=1, color="0.7", label="measurement")
-        ax[i].plot(t["x"], t["y"], "k-", lw=1.5, label="truth")
-        ax[i].plot(t["x_hat"], t["y_hat"], "--", color="#c00000", lw=1, label="EKF estimate")
-        ax[i].set(xlabel="x [m]", ylabel="y [m]", title=name)
-        ax[i].axis("equal")
-        ax[i].legend(loc="upper right")
-    fig.tight_layout()
-    fig.savefig(out / "ekf.png", dpi=110)
+        a = ax[0, i]
+        a.plot(t["z_x"], t["z_y"], ".", ms=1, color="0.65", label="pose measurement")
+        a.plot(t["x"], t["y"], "-", color="k", lw=1.6, label="truth")
+        raw = name.endswith("_raw")
+        if not raw:  # on the raw run the controller's pose is the measurement itself
+            a.plot(t["x_hat"], t["y_hat"], "--", color="#c00000", lw=1.1, label="EKF estimate")
+        rms = float(np.sqrt(np.mean((t["x_hat"] - t["x"]) ** 2 + (t["y_hat"] - t["y"]) ** 2)))
+        what = ("BSMC on the raw measurement, no EKF" if raw else "BSMC on the EKF estimate")
+        a.set(xlabel="x [m]", ylabel="y [m]",
+              title=f"{name}\n{what}\nRMS error of the pose it used: {1000 * rms:.3g} mm")
+        a.title.set_fontsize(9)
+        a.set_aspect("equal", adjustable="datalim")
+        a.grid(True, alpha=0.3)
+    handles: dict[str, Any] = {}
+    for a in ax[0]:
+        for h, lab in zip(*a.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    fig.suptitle("EKF under pose noise (section 5.3, figures 5.29-5.37): circle, 30 s, "
+                 "voltage plant, seed 0", fontsize=10)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=len(handles), frameon=False, markerscale=6)
+    plots.save(fig, out / "ekf.png")
     figs["ekf"] = ["ekf.png"]
     return figs
 
@@ -358,12 +370,9 @@ README_END = "<!-- reproduce:end -->"
 
 def update_readme(readme: Path, table: str) -> None:
     """Replace the table between the reproduce markers in the README (written atomically)."""
-    text = readme.read_text(encoding="utf-8")
-    pattern = re.compile(re.escape(README_BEGIN) + ".*?" + re.escape(README_END), re.S)
-    if not pattern.search(text):
-        raise ValueError(f"{readme}: no {README_BEGIN} ... {README_END} markers")
-    new = pattern.sub(lambda _: f"{README_BEGIN}\n{table}\n{README_END}", text)
-    atomic.write_text(readme, new)
+    from twmr_mj import readme_block
+
+    readme_block.replace_block(readme, "reproduce", table)
 
 
 def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,

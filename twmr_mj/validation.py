@@ -27,6 +27,7 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +37,9 @@ from twmr_mj import analytic
 from twmr_mj.analytic import Model
 from twmr_mj.params import RobotParams
 from twmr_mj.plant import Plant
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 VoltageProgram = Callable[[float], tuple[float, float]]
 
@@ -55,6 +59,8 @@ class Program:
     name: str
     voltages: VoltageProgram
     breaks: tuple[float, ...] = ()
+    description: str = ""
+    """The voltages in words, for titles (e.g. ``V_R = 4 V, V_L = 6 V``)."""
 
 
 def band_limited_random(seed: int, amplitude: float = 12.0, f_max: float = 1.0,
@@ -92,12 +98,14 @@ def standard_programs(seed: int = 0, ramp: float = 0.0,
             that the clip does not put a kink into the ramp).
     """
     plain = [
-        Program("equal", lambda t: (6.0, 6.0)),
-        Program("right<left", lambda t: (4.0, 6.0)),
-        Program("right>left", lambda t: (6.0, 4.0)),
-        Program("opposite", lambda t: (6.0, -6.0)),
-        Program("step", lambda t: (0.0, 0.0) if t < 1.0 else (12.0, 9.0), breaks=(1.0,)),
-        Program("random", band_limited_random(seed)),
+        Program("equal", lambda t: (6.0, 6.0), description="V_R = V_L = 6 V"),
+        Program("right<left", lambda t: (4.0, 6.0), description="V_R = 4 V, V_L = 6 V"),
+        Program("right>left", lambda t: (6.0, 4.0), description="V_R = 6 V, V_L = 4 V"),
+        Program("opposite", lambda t: (6.0, -6.0), description="V_R = 6 V, V_L = -6 V"),
+        Program("step", lambda t: (0.0, 0.0) if t < 1.0 else (12.0, 9.0), breaks=(1.0,),
+                description="0 V, then from t = 1 s V_R = 12 V, V_L = 9 V"),
+        Program("random", band_limited_random(seed),
+                description=f"band-limited random (< 1 Hz, |V| <= 12 V, seed {seed})"),
     ]
     if ramp <= 0:
         return plain
@@ -117,7 +125,8 @@ def _ramped(program: Program, ramp: float, supply: float) -> Program:
         vr, vl = inner(t)
         return (k * min(max(vr, -supply), supply), k * min(max(vl, -supply), supply))
 
-    return Program(program.name, voltages, (*program.breaks, start + ramp))
+    return Program(program.name, voltages, (*program.breaks, start + ramp),
+                   f"{program.description}, ramped in over {ramp:.3g} s")
 
 
 def traction_ramp(p: RobotParams, mu: float = 1.0, g: float = 9.81,
@@ -164,6 +173,10 @@ class ProgramResult:
     warnings: int
     mujoco: Trace = field(repr=False)
     analytic: Trace = field(repr=False)
+    volts: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    """(V_R, V_L) [V] of the program at the traces' sample times."""
+    description: str = ""
+    """The program's voltages in words."""
 
 
 @dataclass(frozen=True)
@@ -178,6 +191,12 @@ class Check:
     @property
     def passed(self) -> bool:
         return bool(self.value <= self.bound)
+
+    @property
+    def margin(self) -> float:
+        """bound / measured: how many times the bound the value stays under (inf for a
+        measured 0; below 1 the check fails)."""
+        return self.bound / self.value if self.value > 0 else math.inf
 
     def as_dict(self) -> dict[str, object]:
         d = asdict(self)
@@ -246,8 +265,9 @@ def compare_program(plant: Plant, program: Program, duration: float = 10.0,
     heading = abs(math.degrees(math.remainder(mj.theta[-1] - an.theta[-1], 2 * math.pi)))
     peak = max(np.abs(an.wheel_r).max(), np.abs(an.wheel_l).max())
     dw = max(np.abs(mj.wheel_r - an.wheel_r).max(), np.abs(mj.wheel_l - an.wheel_l).max())
+    volts = np.array([program.voltages(float(t)) for t in mj.t], dtype=np.float64)
     return ProgramResult(program.name, pos, heading, float(dw / peak), slip,
-                         plant.warning_count(), mj, an)
+                         plant.warning_count(), mj, an, volts, program.description)
 
 
 def mass_matrix_error(plant: Plant, model: Model = "precise", n_poses: int = 8,
@@ -309,13 +329,47 @@ class Report:
         for r in self.programs:
             lines.append(f"{r.program:<12} {100 * r.position_m:>9.4f} {r.heading_deg:>11.4f} "
                          f"{100 * r.wheel_speed_rel:>10.4f} {1000 * r.slip_rms_mps:>16.4f}")
-        lines += ["", f"{'check':<44} {'measured':>12} {'bound':>10}  result"]
+        lines += ["", f"{'check':<44} {'measured':>12} {'bound':>10} {'margin':>8}  result"]
         for c in self.checks:
-            lines.append(f"{c.name:<44} {c.value:>12.4g} {c.bound:>10.4g}  "
+            margin = f"{c.margin:.3g}x" if math.isfinite(c.margin) else "-"
+            lines.append(f"{c.name:<44} {c.value:>12.4g} {c.bound:>10.4g} {margin:>8}  "
                          f"{'pass' if c.passed else 'FAIL'}  [{c.unit}]")
-        lines.append("")
-        lines.append("all checks pass" if self.passed else "SOME CHECKS FAIL")
+        lines += ["", "margin = bound / measured (- : measured 0)", "",
+                  "all checks pass" if self.passed else "SOME CHECKS FAIL", "",
+                  self.summary()]
         return "\n".join(lines)
+
+    def summary(self) -> str:
+        """A paragraph on the whole suite, in the README's words (``validate --readme``
+        writes it there): the largest difference of each kind and the smallest margin."""
+        def worst(kind: str) -> Check:
+            return max((c for c in self.checks if kind in c.name), key=lambda c: c.value)
+
+        pos, head = worst("final position"), worst("final heading")
+        wheel, slip = worst("wheel speed difference"), worst("side-slip")
+        mass = next(c for c in self.checks if c.name.startswith("M_hat"))
+        tight = min(self.checks, key=lambda c: c.margin)
+        verdict = ("every check passes" if self.passed else
+                   f"{sum(not c.passed for c in self.checks)} checks FAIL")
+        where = lambda c: c.name.split(":")[0]  # noqa: E731  (the program of a check)
+        return (f"Against the {self.model} model {verdict}; the smallest margin (bound / "
+                f"measured) is {tight.margin:.2g}x ({tight.name}: {_si(tight)} against "
+                f"{_si(tight, tight.bound)}). Largest differences: {_si(pos)} position "
+                f"after the {where(pos)} program, {head.value:.2g} deg heading "
+                f"({where(head)}), {100 * wheel.value:.2g} % wheel speed ({where(wheel)}), "
+                f"{_si(slip)} side slip ({where(slip)}), M_hat to {mass.value:.1g}.")
+
+
+def _si(check: Check, value: float | None = None) -> str:
+    """A check's value (or ``value``) in the unit a reader expects: mm, mm/s, or as is."""
+    v = check.value if value is None else value
+    if check.unit == "m":
+        return f"{1000 * v:.3g} mm"
+    if check.unit == "m/s":
+        return f"{1000 * v:.3g} mm/s"
+    if check.unit == "1":
+        return f"{v:.3g}"
+    return f"{v:.3g} {check.unit}"
 
 
 def run_suite(params: RobotParams | None = None, model: Model = "precise",
@@ -347,29 +401,76 @@ def run_suite(params: RobotParams | None = None, model: Model = "precise",
     return Report(model, checks, results, ramp, float(plant.model.opt.timestep))
 
 
-def write_plots(report: Report, out_dir: Path) -> list[Path]:
-    """PNG overlays per program: x-y paths and wheel speeds, MuJoCo vs analytic."""
-    from twmr_mj.plots import subplots
+def write_plots(report: Report, out_dir: Path, supply: float | None = None) -> list[Path]:
+    """One PNG per program: the two paths of A, the voltage program (with the supply limit
+    ``supply`` [V], if given), their distance against time on a log axis with the position
+    bound, and the wheel-speed difference relative to the peak (log, with its bound).
+
+    MuJoCo and the analytic model agree to about a millimetre, so an overlay alone shows one
+    line: the difference panels are what the figure is for.
+    """
+    from twmr_mj import plots
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for r in report.programs:
-        fig, (ax_xy, ax_w) = subplots(1, 2, figsize=(11, 4.5))
-        ax_xy.plot(r.analytic.x, r.analytic.y, "k-", lw=2.5, alpha=0.4,
-                   label=f"analytic ({report.model})")
-        ax_xy.plot(r.mujoco.x, r.mujoco.y, "C0--", lw=1.2, label="MuJoCo")
-        ax_xy.set(xlabel="x [m]", ylabel="y [m]", title=f"{r.program}: path of A")
-        ax_xy.axis("equal")
-        ax_xy.legend()
-        for series, name, c in ((r.mujoco, "MuJoCo", "C0"), (r.analytic, "analytic", "k")):
-            style = "--" if name == "MuJoCo" else "-"
-            ax_w.plot(series.t, series.wheel_r, style, color=c, label=f"{name} right")
-            ax_w.plot(series.t, series.wheel_l, style, color=c, alpha=0.5, label=f"{name} left")
-        ax_w.set(xlabel="t [s]", ylabel="wheel speed [rad/s]", title="wheel speeds")
-        ax_w.legend(fontsize=8)
-        fig.tight_layout()
         slug = r.program.replace("<", "_lt_").replace(">", "_gt_")
-        path = out_dir / f"validate_{report.model}_{slug}.png"
-        fig.savefig(path, dpi=110)
-        paths.append(path)
+        paths.append(plots.save(program_figure(report, r, supply),
+                                out_dir / f"validate_{report.model}_{slug}.png"))
     return paths
+
+
+def program_figure(report: Report, r: ProgramResult, supply: float | None = None) -> Figure:
+    """The figure of one program (:func:`write_plots`)."""
+    from twmr_mj import plots
+
+    mj, an = r.mujoco, r.analytic
+    fig, ax = plots.subplots(2, 2, figsize=(12, 8.6), layout="constrained")
+    a_xy, a_v, a_pos, a_w = ax[0, 0], ax[0, 1], ax[1, 0], ax[1, 1]
+    a_xy.plot(an.x, an.y, "-", color="0.45", lw=3.0, alpha=0.55,
+              label=f"analytic ({report.model} model)")
+    a_xy.plot(mj.x, mj.y, "--", color="#c55a11", lw=1.3, label="MuJoCo")
+    a_xy.plot(mj.x[0], mj.y[0], "o", color="k", mfc="white", ms=7, label="start")
+    a_xy.plot(an.x[-1], an.y[-1], "s", color="0.45", ms=7, label="end (analytic)")
+    a_xy.plot(mj.x[-1], mj.y[-1], "x", color="#c55a11", ms=8, mew=2, label="end (MuJoCo)")
+    a_xy.set(xlabel="x [m]", ylabel="y [m]", title="path of A (the two curves overlap)")
+    a_xy.set_aspect("equal", adjustable="datalim")
+    if r.volts.size:
+        a_v.plot(mj.t, r.volts[:, 0], "-", color="#1f4e79", lw=1.6, label="V_R (right)")
+        a_v.plot(mj.t, r.volts[:, 1], "--", color="#2e7d32", lw=1.4, label="V_L (left)")
+    if supply is not None:
+        for sign in (1, -1):
+            a_v.axhline(sign * supply, color="k", lw=0.9, linestyle=(0, (6, 3)),
+                        label="supply limit +-V" if sign == 1 else None)
+    a_v.set(xlabel="t [s]", ylabel="armature voltage [V]",
+            title="voltage program (the same on both plants)")
+    dist = np.hypot(mj.x - an.x, mj.y - an.y)
+    a_pos.semilogy(mj.t, np.maximum(dist, 1e-7), "-", color="#1f4e79", lw=1.4,
+                   label="|p_MuJoCo - p_analytic|")
+    a_pos.axhline(BOUND_POSITION_M, color="crimson", lw=1.2, linestyle=(0, (6, 3)),
+                  label=f"bound {1000 * BOUND_POSITION_M:g} mm (on the final value)")
+    a_pos.set(xlabel="t [s]", ylabel="position difference [m] (log)",
+              title=f"position: final {1000 * r.position_m:.3g} mm; heading: final "
+                    f"{r.heading_deg:.2g} deg")
+    peak = max(float(np.abs(an.wheel_r).max()), float(np.abs(an.wheel_l).max()), 1e-12)
+    for side, w_mj, w_an, style, color in (
+            ("right", mj.wheel_r, an.wheel_r, "-", "#1f4e79"),
+            ("left", mj.wheel_l, an.wheel_l, "--", "#2e7d32")):
+        a_w.semilogy(mj.t, np.maximum(np.abs(w_mj - w_an) / peak, 1e-6), style,
+                     color=color, lw=1.3, label=f"{side} wheel")
+    a_w.axhline(BOUND_WHEEL_SPEED_REL, color="crimson", lw=1.2, linestyle=(0, (6, 3)),
+                label=f"bound {100 * BOUND_WHEEL_SPEED_REL:g} % (on the largest value)")
+    a_w.set(xlabel="t [s]", ylabel="|wheel speed difference| / peak [1] (log)",
+            title=f"wheel speed: largest {100 * r.wheel_speed_rel:.2g} % of the peak "
+                  f"{peak:.3g} rad/s")
+    for a in ax.flat:
+        a.grid(True, which="both", alpha=0.25)
+    for a in (a_v, a_pos, a_w):
+        a.legend(loc="lower right", fontsize=8, framealpha=0.9)
+    a_xy.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8,
+                frameon=False)
+    fig.suptitle(f"MuJoCo against the analytic Lagrange plant ({report.model} model): "
+                 f"program {r.program}, {r.description}\n10 s open loop, MuJoCo step "
+                 f"{1000 * report.timestep:g} ms; side-slip RMS {1000 * r.slip_rms_mps:.3g}"
+                 " mm/s", fontsize=10)
+    return fig

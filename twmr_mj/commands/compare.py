@@ -7,6 +7,7 @@ import argparse
 import math
 import sys
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from twmr_mj.commands.common import (
@@ -16,7 +17,9 @@ from twmr_mj.commands.common import (
     dumps,
     load_scenario,
     offset_text,
+    output_dir,
     run_one,
+    say_default,
     stop_code,
 )
 from twmr_mj.commands.outputs import Outputs, add_recording_options
@@ -46,6 +49,10 @@ def add_parser(sub: Any) -> None:
                       type=controller_arg, metavar="CONTROLLER",
                       help="also run this controller (package.module:Class or a plug-in's "
                            "name); repeatable")
+    cmp_.add_argument("--plot", metavar="DIR", nargs="?", const="",
+                      help="write the runs overlaid (x-y, tracking error, v and omega, wheel "
+                           "torques and voltages with their limits, sliding surfaces) as PNG "
+                           "into DIR (default: out/compare/)")
     add_recording_options(cmp_)
     cmp_.set_defaults(func=run, controller=None)
 
@@ -60,10 +67,12 @@ def run(args: argparse.Namespace) -> int:
     controllers = _compare_controllers(args.extra_controllers)
     check_gain_sets(args.set, controllers)
     scenarios = [load_scenario(args, c) for c in controllers]
+    plot_dir = output_dir(args.plot, "compare", "--plot") if args.plot is not None else None
     outputs = Outputs.open(args, scenarios, list(controllers))
     with outputs:
         for controller, sc in zip(controllers, scenarios, strict=True):
-            results[controller] = r = run_one(sc, False, outputs.recorders(controller))
+            results[controller] = r = run_one(sc, plot_dir is not None,
+                                              outputs.recorders(controller))
             if r.message:
                 stopped.append(f"{controller}: {r.message}")
                 code = max(code, stop_code(r))
@@ -86,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
         _print_table(results, imp, thesis)
     for line in stopped:
         print(f"twmr-mj: {line}", file=sys.stderr)
+    if plot_dir is not None:
+        _plot(results, plot_dir, default=not args.plot)
     outputs.linger()
     return code
 
@@ -122,6 +133,21 @@ def _print_table(results: dict[str, RunResult], imp: Sequence[float],
     print(f"* {IMPROVEMENT_SIGN}")
     print("  units: ITAE [m s^2], IAE [m s], ISE [m^2 s]")
     print(f"  {offset_text(sc)}")
+
+
+def _plot(results: dict[str, RunResult], plot_dir: Path, default: bool) -> None:
+    """The controllers' runs overlaid (``run_plots.write_all``), named on stderr."""
+    from twmr_mj import run_plots
+
+    runs = {c: r.trace for c, r in results.items() if r.trace}
+    if not runs:
+        return
+    sc = next(iter(results.values())).scenario
+    if default:
+        say_default(plot_dir, "--plot DIR")
+    ctx = run_plots.context(sc, list(runs), "compare")
+    for path in run_plots.write_all(runs, ctx, plot_dir, f"{sc.name}_compare"):
+        print(f"wrote {path}", file=sys.stderr)
 
 
 def _compare_controllers(extra: Sequence[str]) -> list[str]:

@@ -38,7 +38,7 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from twmr_mj import plots
+    from twmr_mj import plots, run_plots
 
     sc = load_scenario(args)
     plot_dir = output_dir(args.plot, "scenario", "--plot") if args.plot is not None else None
@@ -55,8 +55,12 @@ def run(args: argparse.Namespace) -> int:
     if plot_dir is not None and result.trace:
         if not args.plot:
             say_default(plot_dir, "--plot DIR")
-        for path in plots.run_figures(result.trace, f"{sc.name} {sc.controller}", plot_dir,
-                                      f"{sc.name}_{sc.controller}"):
+        for path in run_plots.write_all({sc.controller: result.trace},
+                                        run_plots.context(sc, [sc.controller]), plot_dir,
+                                        f"{sc.name}_{sc.controller}"):
             print(f"wrote {path}", file=sys.stderr)
+        path = plots.pose_figure(result.trace, f"{sc.name} {sc.controller}",
+                                 plot_dir / f"{sc.name}_{sc.controller}_pose.png")
+        print(f"wrote {path}", file=sys.stderr)
     outputs.linger()
     return stop_code(result)

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 from twmr_mj import scenario as scenario_mod
@@ -94,11 +97,9 @@ def _tune(args: argparse.Namespace) -> int:
     if args.resume:
         tune.check_checkpoint(paths["checkpoint"], config)  # one line before any worker
     command = "twmr-mj tune " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["tune"] else ""
-    if not args.out:
-        say_default(out.parent, "--out FILE.toml")
-    out.parent.mkdir(parents=True, exist_ok=True)
     # one tune per checkpoint (and so per set of outputs): a second one is refused
-    with open_batch_executor(args) as handle, tune.CheckpointLock(paths["checkpoint"]):
+    with open_batch_executor(args) as handle, _made(out, not args.out), \
+            tune.CheckpointLock(paths["checkpoint"]):
         bar, progress = _progress(args, config, handle.description)
         try:
             result = tune.tune(config, handle, checkpoint=paths["checkpoint"],
@@ -117,6 +118,16 @@ def _tune(args: argparse.Namespace) -> int:
     for p in written:
         print(f"wrote {p}", file=sys.stderr)
     return 0
+
+
+@contextlib.contextmanager
+def _made(out: Path, default: bool) -> Iterator[None]:
+    """The gains file's folder, made once the workers are up (every input checked); the
+    default one named on stderr."""
+    if default:
+        say_default(out.parent, "--out FILE.toml")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    yield
 
 
 def _config(args: argparse.Namespace) -> Any:

@@ -6,6 +6,7 @@ import argparse
 import re
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from twmr_mj.commands.common import UsageError, dumps, output_dir, say_default
@@ -37,6 +38,9 @@ def add_parser(sub: Any) -> None:
     val.add_argument("--robot", metavar="FILE",
                      help="check this robot: a robot file (.toml, twmr_mj.robot) or a shipped "
                           "one's name (default: the thesis's); --param changes it further")
+    val.add_argument("--readme", metavar="PATH",
+                     help="also rewrite the summary between the <!-- validate:begin --> and "
+                          "<!-- validate:end --> markers of PATH (the README's numbers)")
     val.set_defaults(func=run)
 
 
@@ -67,9 +71,16 @@ _PARAM_FIELD = re.compile(r"RobotParams\.(\w+)")
 
 
 def run(args: argparse.Namespace) -> int:
+    from twmr_mj import readme_block, validation
     from twmr_mj import robot as robot_mod
-    from twmr_mj import validation
 
+    readme = Path(args.readme) if args.readme else None
+    if readme is not None:
+        if not readme.is_file():
+            raise UsageError(f"--readme {args.readme}: no such file")
+        if readme_block.read_block(readme.read_text(encoding="utf-8"), "validate") is None:
+            raise UsageError(f"--readme {args.readme}: no {readme_block.markers('validate')[0]}"
+                             " marker")
     robot = robot_mod.load_robot(args.robot) if args.robot else None
     params = _params_from_sets(args.param, robot.params if robot else None)
     plot_dir = output_dir(args.plot, "validate", "--plot") if args.plot is not None else None
@@ -84,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
     if plot_dir is not None:
         if not args.plot:
             say_default(plot_dir, "--plot DIR")
-        for path in validation.write_plots(report, plot_dir):
+        for path in validation.write_plots(report, plot_dir, params.supply_voltage):
             print(f"wrote {path}", file=sys.stderr)
+    if readme is not None:
+        readme_block.replace_block(readme, "validate", report.summary())
+        print(f"wrote the summary into {readme}", file=sys.stderr)
     return 0 if report.passed else 1

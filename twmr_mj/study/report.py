@@ -44,10 +44,7 @@ __all__ = ["json_safe", "write_report"]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
-STYLE = {  # controller: line style, marker, colour (distinct in grey print too)
-    "bsmc": {"linestyle": "-", "marker": "o", "color": "#1f4e79", "label": "BSMC"},
-    "bfsmc": {"linestyle": "--", "marker": "^", "color": "#c55a11", "label": "BFSMC"},
-}
+STYLE = plots.CONTROLLER_STYLE  # controller: line style, marker, colour (the house's)
 PROTOCOL_STYLE = {"shared": {"marker": "o", "color": "black"},
                   "thesis": {"marker": "s", "color": "0.55"}}
 PROTOCOL_LABEL = {"shared": "shared outer loop (inner loops compared)",
@@ -241,8 +238,7 @@ def forest_plot(result: StudyResult, path: Path) -> Path | None:
     if handles:
         fig.legend(handles, labels, loc="lower center", ncol=len(handles), frameon=False)
     fig.tight_layout(rect=(0, 0.06 if handles else 0, 1, 0.95))
-    fig.savefig(path, dpi=120)
-    return path
+    return plots.save(fig, path, dpi=120)
 
 
 @_styled
@@ -291,8 +287,7 @@ def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    return path
+    return plots.save(fig, path, dpi=120)
 
 
 # ---- the report -----------------------------------------------------------------------------

@@ -266,9 +266,9 @@ def bases_for(base: Mapping[str, Any], controllers: Sequence[str],
 def box_plot(result: SweepResult, path: Path) -> Path:
     """IAE and ITAE per controller as box plots (whiskers at the 5th/95th percentile; log
     scale when the values span more than a decade)."""
-    from twmr_mj.plots import subplots
+    from twmr_mj import plots
 
-    fig, axes = subplots(1, len(result.metrics), figsize=(4.2 * len(result.metrics), 4.4))
+    fig, axes = plots.subplots(1, len(result.metrics), figsize=(4.2 * len(result.metrics), 4.4))
     for ax, m in zip(np.atleast_1d(axes), result.metrics, strict=True):
         data = [[v for v in result.values(c, m) if math.isfinite(v)]
                 for c in result.controllers]
@@ -282,5 +282,4 @@ def box_plot(result: SweepResult, path: Path) -> Path:
         ax.grid(True, axis="y", which="both", alpha=0.3)
     fig.suptitle(f"Monte Carlo sweep: {result.scenario} (seed {result.seed}); whiskers 5-95 %")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    return plots.save(fig, path)

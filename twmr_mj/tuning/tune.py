@@ -36,7 +36,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,6 +45,9 @@ from twmr_mj.tuning import batch
 from twmr_mj.tuning import gains as gains_mod
 from twmr_mj.tuning.gains import GainVector, apply_gains, save_gains
 from twmr_mj.tuning.pso import PSO, PSOError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "COSTS",
@@ -61,6 +64,8 @@ __all__ = [
 ]
 
 COSTS = ("itae", "iae", "ise", "mse")
+COST_UNITS = {"itae": "m s^2", "iae": "m s", "ise": "m^2 s", "mse": "m^2"}
+"""The unit of each cost index (Appendix C)."""
 CHECKPOINT_VERSION = 2
 
 
@@ -116,6 +121,13 @@ class CostSpec:
     def label(self) -> str:
         """``"itae"`` or ``"itae + 0.01 effort"``."""
         return self.index + (f" + {self.effort_weight:g} effort" if self.effort_weight else "")
+
+    @property
+    def unit(self) -> str:
+        """The cost's unit: the index's, with the effort's when it is weighted in (W is
+        then read in the index's unit per N^2 m^2 s)."""
+        u = COST_UNITS[self.index]
+        return u if not self.effort_weight else f"{u}; W per N^2 m^2 s"
 
     def __call__(self, outcome: batch.RunOutcome) -> float:
         m = penalised_metrics(outcome)
@@ -546,7 +558,8 @@ def source_hash() -> str:
     from twmr_mj import paths
 
     root = Path(__file__).resolve().parents[1]
-    skip = {"cli.py", "plots.py", "reproduce.py", "validation.py"}
+    skip = {"cli.py", "plots.py", "run_plots.py", "readme_block.py", "names.py", "reproduce.py",
+            "validation.py"}
     h = hashlib.sha256()
     files = [(f.relative_to(root.parent).as_posix(), f) for f in sorted(root.rglob("*.py"))
              if f.name not in skip
@@ -610,25 +623,39 @@ def _json_safe(v: Any) -> Any:
 
 
 def convergence_plot(result: TuneResult, path: Path) -> Path:
-    """Best and mean swarm cost per iteration (log scale) as a PNG."""
-    from twmr_mj.plots import subplots
+    """:func:`convergence_figure` as a PNG, written atomically."""
+    from twmr_mj import plots
+
+    return plots.save(convergence_figure(result), path)
+
+
+def convergence_figure(result: TuneResult) -> Figure:
+    """Best and mean swarm cost per iteration (log scale, integer iterations, the cost's
+    unit); the legend below the axes."""
+    from matplotlib.ticker import MaxNLocator
+
+    from twmr_mj import plots
 
     c = result.config
     it = np.arange(1, len(result.history) + 1)
-    fig, ax = subplots(figsize=(7, 4.2))
-    ax.semilogy(it, result.history, "C0o-", ms=3, label="best so far")
+    fig, ax = plots.subplots(figsize=(7.5, 5.0), layout="constrained")
+    ax.semilogy(it, result.history, "o-", color="#1f4e79", ms=4, lw=1.6, label="best so far")
     mean = np.array(result.mean_history, dtype=float)
     ok = np.isfinite(mean)
-    ax.semilogy(it[ok], mean[ok], "C1.-", lw=0.8, alpha=0.7, label="swarm mean")
+    ax.semilogy(it[ok], mean[ok], "^--", color="#c55a11", ms=4, lw=1.0,
+                label="swarm mean (finite costs)")
     if math.isfinite(result.default_cost):
-        ax.axhline(result.default_cost, color="k", ls="--", lw=1, label="starting gains")
+        ax.axhline(result.default_cost, color="k", ls=":", lw=1.2,
+                   label=f"starting gains ({result.default_cost:.4g})")
     # the protocol's draws are named "scenario/controller#i": name each scenario once
     names = list(dict.fromkeys(n.split("/")[0].split("#")[0] for n in c.names))
     runs = f", {len(c.names)} runs summed" if len(c.names) > len(names) else ""
-    ax.set(xlabel="iteration (swarm evaluation)", ylabel=f"cost ({c.cost.label}{runs})",
-           title=f"PSO {c.controller} on {', '.join(names)}: {c.particles} particles")
+    ax.set(xlabel="iteration (swarm evaluation; 1 = the initial swarm)",
+           ylabel=f"cost: {c.cost.label}{runs} [{c.cost.unit}] (log)",
+           title=f"PSO of {c.controller}'s gains on {', '.join(names)}: {c.particles} "
+                 f"particles x {len(result.history)} iterations, seed {c.seed}")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3,
+               frameon=False)
+    return fig
