@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import io
 
+import pytest
+
 from twmr_mj.tuning.batch import ProgressLine
 
 
@@ -14,7 +16,7 @@ def test_batch_bar_counts_runs_and_their_rate() -> None:
     bar.update(10, force=True)
     text = out.getvalue()
     assert text.startswith("\rsweep circle [#######.......................] 10/40 (")
-    assert " runs/s) " in text
+    assert " runs/s, " in text and " left) " in text
     bar.close()
     assert out.getvalue().endswith("\n")
 
@@ -44,3 +46,74 @@ def test_the_single_run_progress_is_that_bar() -> None:
     assert p._bar.unit is None and p._bar.total == 1000
     p(0.5)
     p(1.0)  # closes the line; nothing drawn off a terminal
+
+
+def test_batch_bar_shows_the_time_left_at_the_rate_so_far(monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    """10 of 40 runs in 5 s: 2 runs/s, so 30 runs left take 15 s."""
+    from twmr_mj.tuning import batch
+
+    clock = [100.0]
+    monkeypatch.setattr(batch.time, "monotonic", lambda: clock[0])
+    out = io.StringIO()
+    bar = ProgressLine("sweep circle", 40, out, enabled=True)
+    clock[0] += 5.0
+    bar.update(10, force=True)
+    assert "10/40 (2.0 runs/s, 15 s left) " in out.getvalue()
+    assert bar.time_left(10) == pytest.approx(15.0)
+    clock[0] += 5.0
+    bar.update(7.5, force=True)  # a poller's estimate below what is done: the bar stays
+    assert out.getvalue().rsplit("\r", 1)[1].startswith("sweep circle [#######")
+    assert "10/40 (1.0 runs/s, 30 s left)" in out.getvalue().rsplit("\r", 1)[1]
+
+
+def test_format_seconds() -> None:
+    from twmr_mj.tuning.batch import format_seconds
+
+    assert format_seconds(42.4) == "42 s"
+    assert format_seconds(185) == "3 min 05 s"
+    assert format_seconds(3720) == "1 h 02 min"
+    assert format_seconds(float("nan")) == "?"
+
+
+def test_quiet_bar_writes_nothing_even_on_a_terminal() -> None:
+    out = io.StringIO()
+    bar = ProgressLine("tune", 5, out, enabled=True, quiet=True)
+    bar.update(3, force=True)
+    bar.log("iteration 1: best 0.3")
+    bar.close()
+    assert out.getvalue() == ""
+
+
+def test_engine_reports_progress_inside_a_chunk_adding_up_to_its_runs() -> None:
+    """The batch engine reports per 1000-step block (2.5 s runs: at 1 s and 2 s) and tops up
+    at the end, so a bar reaches exactly the number of runs."""
+    from twmr_mj import lockstep, scenario
+    from twmr_mj.tuning.batch import RunTask
+
+    tasks = [RunTask(scenario.load("circle", [f"seed={k}", "duration=2.5",
+                                              'controller="bsmc"']).as_dict(), None, k)
+             for k in range(3)]
+    calls: list[float] = []
+    lockstep.run_tasks(tasks, on_progress=calls.append)
+    assert calls[:2] == pytest.approx([3 * 1000 / 2500, 3 * 1000 / 2500])
+    assert sum(calls) == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("engine", ["batch", "pool"])
+def test_pool_workers_share_their_progress_with_the_main_process(engine: str) -> None:
+    """The workers add each run's worth of work to the pool's shared count as it is done
+    (the batch engine per block, the scalar loop per percent): by the end exactly the number
+    of runs; the poller hands map_outcomes' caller values that never exceed it."""
+    from twmr_mj import scenario
+    from twmr_mj.tuning import batch
+
+    tasks = [batch.RunTask(scenario.load("circle", [f"seed={k}", "duration=1.5",
+                                                    'controller="bsmc"']).as_dict(), None, k)
+             for k in range(2)]
+    seen: list[float] = []
+    with batch.open_executor(1) as handle:
+        start = handle.runs_done.value
+        batch.map_outcomes(handle, tasks, engine=engine, on_progress=seen.append)
+        assert handle.runs_done.value - start == pytest.approx(2.0)
+    assert all(0.0 <= v <= 2.0 for v in seen)

@@ -216,20 +216,22 @@ def test_validate_figure_shows_the_difference_on_a_log_axis_with_its_bound(suite
 def test_validate_summary_names_the_largest_differences_and_the_margin(suite: Any) -> None:
     text = suite.summary()
     pos = max((c for c in suite.checks if "final position" in c.name), key=lambda c: c.value)
-    assert f"{1000 * pos.value:.3g} mm position after the {pos.name.split(':')[0]}" in text
+    assert f"to {1000 * pos.value:.3g} mm ({pos.name.split(':')[0]})" in text
     tight = min(suite.checks, key=lambda c: c.margin)
     assert tight.margin == tight.bound / tight.value
     assert f"smallest margin (bound / measured) is {tight.margin:.2g}x" in text
 
 
-def test_readme_validate_block_is_the_command_s_output() -> None:
+@pytest.mark.parametrize("model", ["precise", "simplified"])
+def test_readme_validate_block_is_the_command_s_output(model: str) -> None:
     """The README's numbers of the cross-check come from `validate --readme`: a fresh run
     writes the same paragraph (the README cannot drift from the code)."""
     from twmr_mj import readme_block, validation
+    from twmr_mj.commands.validate import readme_name
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    block = readme_block.read_block(readme, "validate")
-    assert block == validation.run_suite().summary()
+    block = readme_block.read_block(readme, readme_name(model))
+    assert block == validation.run_suite(model=model).summary()  # type: ignore[arg-type]
 
 
 def test_tune_convergence_has_integer_iterations_and_the_cost_unit() -> None:
@@ -246,3 +248,27 @@ def test_tune_convergence_has_integer_iterations_and_the_cost_unit() -> None:
     assert ticks and all(float(t).is_integer() for t in ticks)
     assert "[m s]" in ax.get_ylabel() and ax.get_yscale() == "log"
     assert len(fig.legends) == 1 and ax.get_legend() is None
+
+
+def test_validate_readme_rewrites_its_block_only(tmp_path: Path) -> None:
+    import contextlib
+    import io
+
+    from twmr_mj import cli
+
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- validate:begin -->\nOLD\n<!-- validate:end -->\n"
+                      "<!-- reproduce:begin -->\nTABLE\n<!-- reproduce:end -->\nend\n")
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        assert cli.main(["validate", "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert "OLD" not in text and "Against the precise model every check passes" in text
+    assert text.startswith("intro\n<!-- validate:begin -->\nAgainst")
+    assert "<!-- reproduce:begin -->\nTABLE\n<!-- reproduce:end -->\nend\n" in text
+    bare = tmp_path / "bare.md"
+    bare.write_text("no markers\n")
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        assert cli.main(["validate", "--model", "simplified", "--readme", str(bare)]) == 2
+    assert "no <!-- validate-simplified:begin --> marker" in err.getvalue()
+    assert bare.read_text() == "no markers\n"

@@ -396,7 +396,20 @@ def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
         todo = jobs(names)
         handle = pool.handle if executor is None else executor
         assert handle is not None
-        results = dict(zip(todo, batch.map_runs(handle, run_job, todo), strict=True))
+        bar = batch.ProgressLine("reproduce: example runs", len(todo), quiet=quiet)
+        bar.log(f"reproduce: {len(todo)} example runs (figures, the analytic plant's rows) "
+                f"on {pool.description}")
+        count = [0]
+
+        def ran(_: int, __: dict[str, Any]) -> None:
+            count[0] += 1
+            bar.update(count[0])
+
+        try:
+            results = dict(zip(todo, batch.map_runs(handle, run_job, todo, on_result=ran),
+                               strict=True))
+        finally:
+            bar.close()
     out.mkdir(parents=True, exist_ok=True)
     write_report(study, out / "study")
     figs = write_figures(results, names, out)

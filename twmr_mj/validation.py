@@ -352,19 +352,23 @@ class Report:
         verdict = ("every check passes" if self.passed else
                    f"{sum(not c.passed for c in self.checks)} checks FAIL")
         where = lambda c: c.name.split(":")[0]  # noqa: E731  (the program of a check)
+        near = min(self.programs, key=lambda r: r.position_m)
+        straight = min(self.programs, key=lambda r: r.heading_deg)
         return (f"Against the {self.model} model {verdict}; the smallest margin (bound / "
                 f"measured) is {tight.margin:.2g}x ({tight.name}: {_si(tight)} against "
-                f"{_si(tight, tight.bound)}). Largest differences: {_si(pos)} position "
-                f"after the {where(pos)} program, {head.value:.2g} deg heading "
-                f"({where(head)}), {100 * wheel.value:.2g} % wheel speed ({where(wheel)}), "
-                f"{_si(slip)} side slip ({where(slip)}), M_hat to {mass.value:.1g}.")
+                f"{_si(tight, tight.bound)}). The final positions differ by "
+                f"{_si(pos, near.position_m)} ({near.program}) to {_si(pos)} ({where(pos)}), "
+                f"the headings by {straight.heading_deg:.2g} deg ({straight.program}) to "
+                f"{head.value:.2g} deg ({where(head)}); largest wheel-speed difference "
+                f"{100 * wheel.value:.2g} % of the peak ({where(wheel)}), side slip "
+                f"{_si(slip)} RMS ({where(slip)}), M_hat to {mass.value:.1g}.")
 
 
 def _si(check: Check, value: float | None = None) -> str:
     """A check's value (or ``value``) in the unit a reader expects: mm, mm/s, or as is."""
     v = check.value if value is None else value
     if check.unit == "m":
-        return f"{1000 * v:.3g} mm"
+        return f"{1000 * v:.3g} mm" if abs(v) < 0.1 else f"{v:.3g} m"
     if check.unit == "m/s":
         return f"{1000 * v:.3g} mm/s"
     if check.unit == "1":

@@ -48,7 +48,16 @@ def add_batch_options(p: argparse.ArgumentParser) -> None:
                         "pool: one run per worker task; auto (default): batch from 8 runs "
                         "per worker on (same numbers either way)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_quiet_option(p)
     add_search_option(p)
+
+
+def add_quiet_option(p: argparse.ArgumentParser) -> None:
+    """``--quiet``: no progress bar and no progress lines (the results still print). The bar
+    is drawn only when stderr is a terminal anyway."""
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (shown only on a terminal anyway: runs done, runs per "
+                        "second, time left)")
 
 
 def add_batch_options_no_duration(p: argparse.ArgumentParser) -> None:
@@ -58,3 +67,4 @@ def add_batch_options_no_duration(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run on this Dask scheduler instead of a local process pool")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_quiet_option(p)

@@ -99,10 +99,10 @@ class Progress:
     one progress bar, ``batch.ProgressLine``, as a percentage, on stderr when it is a
     terminal."""
 
-    def __init__(self, label: str) -> None:
+    def __init__(self, label: str, quiet: bool = False) -> None:
         from twmr_mj.tuning.batch import ProgressLine
 
-        self._bar = ProgressLine(label, 1000, unit=None)
+        self._bar = ProgressLine(label, 1000, unit=None, quiet=quiet)
         self.enabled = self._bar.tty
 
     def __call__(self, fraction: float) -> None:
@@ -196,12 +196,15 @@ def add_run_options(p: argparse.ArgumentParser, with_controller: bool = True) ->
     p.add_argument("--duration", type=float, help="run length [s]")
     p.add_argument("--seed", type=int, help="seed of every random draw")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. --set gains.bsmc.k_v=3")
+                   help="override a scenario key, e.g. --set sensors.pose_rate=50 (a "
+                        "controller's gains: --set gains.CONTROLLER.k=v for the one that runs)")
     p.add_argument("--robot", metavar="FILE",
                    help="run on this robot: a robot file (.toml, twmr_mj.robot) or a shipped "
                         "one's name (twmr-mj list --robots); same as --set robot=FILE")
     add_search_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar (drawn only on a terminal anyway)")
 
 
 def controller_arg(value: str) -> str:
@@ -226,10 +229,10 @@ def controller_arg(value: str) -> str:
 
 
 def run_one(sc: Scenario, want_trace: bool,
-             recorders: Sequence[Recorder] = ()) -> RunResult:
+             recorders: Sequence[Recorder] = (), quiet: bool = False) -> RunResult:
     from twmr_mj import loop
 
-    progress = Progress(f"{sc.name} {sc.controller}")
+    progress = Progress(f"{sc.name} {sc.controller}", quiet)
     result = loop.run(sc, trace_every=0.01 if want_trace else None, progress=progress,
                       recorders=recorders, raise_on_stop=False)
     if result.message and progress.enabled:

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     with outputs:
         for controller, sc in zip(controllers, scenarios, strict=True):
             results[controller] = r = run_one(sc, plot_dir is not None,
-                                              outputs.recorders(controller))
+                                              outputs.recorders(controller), args.quiet)
             if r.message:
                 stopped.append(f"{controller}: {r.message}")
                 code = max(code, stop_code(r))

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from twmr_mj.commands.batching import add_quiet_option
 from twmr_mj.commands.common import UsageError, output_dir, say_default
 
 DESCRIPTION = """\
@@ -37,6 +38,7 @@ def add_parser(sub: Any) -> None:
                           "(default): batch from 8 runs per worker on (same numbers)")
     rep.add_argument("--quick", action="store_true",
                      help="smoke test: 4 s runs, 2 offsets x 2 seeds")
+    add_quiet_option(rep)
     rep.set_defaults(func=run)
 
 
@@ -75,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     path, table = reproduce.reproduce(out, workers=args.workers, n_offsets=offsets,
                                       n_seeds=seeds, seed=args.seed, engine=args.engine,
-                                      overrides=overrides, scheduler=args.scheduler)
+                                      overrides=overrides, scheduler=args.scheduler,
+                                      quiet=args.quiet)
     if readme is not None:
         reproduce.update_readme(readme, table)
     print(table)

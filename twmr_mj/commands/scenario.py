@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     plot_dir = output_dir(args.plot, "scenario", "--plot") if args.plot is not None else None
     outputs = Outputs.open(args, [sc], [""])
     with outputs:
-        result = run_one(sc, plot_dir is not None, outputs.recorders(""))
+        result = run_one(sc, plot_dir is not None, outputs.recorders(""), args.quiet)
         outputs.finish()
     if args.json:
         print(dumps(result.summary()))

@@ -80,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--out {out}: the study folder exists; use --force to "
                              "write into it")
         engine = args.engine or "auto"
-        pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine)
+        pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine,
+                                 quiet=args.quiet)
     except (study.StudyError, BatchError, ValueError) as exc:
         if isinstance(exc, ScenarioError):
             raise

@@ -81,7 +81,7 @@ def _sweep(args: argparse.Namespace) -> int:
     plot = output_file(args.plot, "sweep", f"{bases[controllers[0]]['name']}_sweep.png",
                        "--plot")
     with open_batch_executor(args) as handle:
-        bar = batch.ProgressLine(f"sweep {args.scenario}", len(tasks))
+        bar = batch.ProgressLine(f"sweep {args.scenario}", len(tasks), quiet=args.quiet)
         bar.log(f"sweep {args.scenario}: {args.draws} draws x {len(controllers)} controllers "
                 f"= {len(tasks)} runs on {handle.description}")
         count = [0]
@@ -92,7 +92,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
         try:
             result = sweep.run_sweep(bases, args.draws, args.seed, handle, on_result=on_result,
-                                     tasks=tasks, engine=engine)
+                                     tasks=tasks, engine=engine, on_progress=bar.update)
         finally:
             bar.close()
     if args.json:

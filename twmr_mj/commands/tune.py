@@ -157,7 +157,8 @@ def _progress(args: argparse.Namespace, config: Any, where: str) -> tuple[Any, A
     names = "+".join(config.names)
     controller = config.vector.controller
     total = args.particles * len(config.scenarios)
-    bar = batch.ProgressLine(f"tune {names} {controller}", total * args.iterations)
+    bar = batch.ProgressLine(f"tune {names} {controller}", total * args.iterations,
+                             quiet=args.quiet)
     bar.log(f"tune {controller} on {names}: {len(config.vector)} gains, {args.particles} "
             f"particles x {args.iterations} iterations x {len(config.scenarios)} scenario(s) = "
             f"{total * args.iterations} runs, cost {config.cost.label}, on {where}")

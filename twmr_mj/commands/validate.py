@@ -40,7 +40,8 @@ def add_parser(sub: Any) -> None:
                           "one's name (default: the thesis's); --param changes it further")
     val.add_argument("--readme", metavar="PATH",
                      help="also rewrite the summary between the <!-- validate:begin --> and "
-                          "<!-- validate:end --> markers of PATH (the README's numbers)")
+                          "<!-- validate:end --> markers of PATH (validate-simplified with "
+                          "--model simplified): the README's numbers")
     val.set_defaults(func=run)
 
 
@@ -70,17 +71,24 @@ _PARAM_FIELD = re.compile(r"RobotParams\.(\w+)")
 """A parameter named as the dataclass's field in ``ParameterError`` messages."""
 
 
+def readme_name(model: str) -> str:
+    """The README block ``validate --readme`` writes: ``validate`` for the precise model,
+    ``validate-simplified`` for the thesis's simplified one."""
+    return "validate" if model == "precise" else f"validate-{model}"
+
+
 def run(args: argparse.Namespace) -> int:
     from twmr_mj import readme_block, validation
     from twmr_mj import robot as robot_mod
 
     readme = Path(args.readme) if args.readme else None
+    block = readme_name(args.model)
     if readme is not None:
         if not readme.is_file():
             raise UsageError(f"--readme {args.readme}: no such file")
-        if readme_block.read_block(readme.read_text(encoding="utf-8"), "validate") is None:
-            raise UsageError(f"--readme {args.readme}: no {readme_block.markers('validate')[0]}"
-                             " marker")
+        if readme_block.read_block(readme.read_text(encoding="utf-8"), block) is None:
+            raise UsageError(f"--readme {args.readme}: no {readme_block.markers(block)[0]} "
+                             "marker")
     robot = robot_mod.load_robot(args.robot) if args.robot else None
     params = _params_from_sets(args.param, robot.params if robot else None)
     plot_dir = output_dir(args.plot, "validate", "--plot") if args.plot is not None else None
@@ -98,6 +106,6 @@ def run(args: argparse.Namespace) -> int:
         for path in validation.write_plots(report, plot_dir, params.supply_voltage):
             print(f"wrote {path}", file=sys.stderr)
     if readme is not None:
-        readme_block.replace_block(readme, "validate", report.summary())
+        readme_block.replace_block(readme, block, report.summary())
         print(f"wrote the summary into {readme}", file=sys.stderr)
     return 0 if report.passed else 1

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,7 +142,8 @@ def _model_fields(base: RobotParams, other: RobotParams) -> tuple[tuple[str, np.
 # ---- public API ----------------------------------------------------------------------------
 def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 512,
               plant_params: RobotParams | Sequence[RobotParams | None] | None = None,
-              physics: str = "mujoco") -> list[BatchRunResult]:
+              physics: str = "mujoco",
+              on_progress: Callable[[float], None] | None = None) -> list[BatchRunResult]:
     """Run scenarios in lockstep; one result per scenario, in order.
 
     Args:
@@ -152,6 +153,9 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
         plant_params: the MuJoCo plants' parameters: one set for all, one per scenario
             (None entries: the scenario's own), or None (``Scenario.plant_params()``).
         physics: ``"mujoco"`` only (the analytic plant is a scalar-loop feature).
+        on_progress: called every ``BLOCK`` control steps with the runs' worth of work done
+            since the last call (a chunk of n runs over k steps reports n * BLOCK / k per
+            block), for a progress bar; its sum is at most the number of scenarios.
 
     Raises:
         BatchInputError: nsim or nthread < 1, physics not mujoco, plant_params of the wrong
@@ -187,17 +191,20 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
         for start in range(0, len(idx), nsim):
             part = idx[start:start + nsim]
             out = _Chunk([scs[i] for i in part], [pps[i] for i in part], pps[idx[0]],
-                         nthread).run()
+                         nthread).run(on_progress)
             for i, r in zip(part, out, strict=True):
                 results[i] = r
     return [r for r in results if r is not None]
 
 
-def run_tasks(tasks: Sequence[Any], nthread: int = 1, nsim: int = 512) -> list[Any]:
+def run_tasks(tasks: Sequence[Any], nthread: int = 1, nsim: int = 512,
+              on_progress: Callable[[float], None] | None = None) -> list[Any]:
     """``[twmr_mj.tuning.batch.run_task(t) for t in tasks]`` on the batch engine.
 
     Each ``RunOutcome`` carries the same metrics, ``completed``, ``t_stop``, ``reason`` and
     ``counts`` as ``run_task``'s; ``wall`` is the chunk's wall time shared out per run.
+    ``on_progress`` (runs' worth of work done, as in :func:`run_batch`) adds up to exactly
+    ``len(tasks)`` by the return.
     """
     import os
     import resource
@@ -209,8 +216,18 @@ def run_tasks(tasks: Sequence[Any], nthread: int = 1, nsim: int = 512) -> list[A
     _fixed_mmap_threshold()
     scs = [from_dict(t.scenario, f"<task {t.tag!r}>") for t in tasks]
     t0 = time.perf_counter()
+    reported = [0.0]
+
+    def count(runs: float) -> None:
+        reported[0] += runs
+        assert on_progress is not None
+        on_progress(runs)
+
     res = run_batch(scs, nthread=nthread, nsim=nsim,
-                    plant_params=[t.plant_params for t in tasks])
+                    plant_params=[t.plant_params for t in tasks],
+                    on_progress=None if on_progress is None else count)
+    if on_progress is not None and len(tasks) > reported[0]:
+        on_progress(len(tasks) - reported[0])  # the runs that ended before their last block
     wall = (time.perf_counter() - t0) / max(1, len(tasks))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return [RunOutcome(metrics=dict(r.metrics), completed=r.completed, t_stop=float(r.t_stop),
@@ -318,7 +335,8 @@ class _Chunk:
         self.n_steps = np.array([round(sc.duration / dt) for sc in scs], dtype=np.int64)
 
     # ---- the run -------------------------------------------------------------------------
-    def run(self) -> list[BatchRunResult]:  # the hot loop, written flat
+    def run(self, on_progress: Callable[[float], None] | None = None
+            ) -> list[BatchRunResult]:  # the hot loop, written flat
         scs, n, dt, b, a = self.scs, self.n, self.dt, self.b, self.a
         dof_r, dof_l = self.dof_r, self.dof_l
         nominal = scs[0].nominal_params()  # the robot (run_batch groups by it), as loop.build
@@ -472,6 +490,8 @@ class _Chunk:
                 if k % BLOCK == 0:
                     if k:
                         finish_block(k0, rows)
+                        if on_progress is not None:
+                            on_progress(n * BLOCK / k_end)
                     k0, j = k, 0
                     rows = min(BLOCK, k_end - k)
                     valid[:] = np.where(active, BLOCK, 0)

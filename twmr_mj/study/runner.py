@@ -5,8 +5,9 @@ task in task order. Provided here:
 
 * :func:`serial_runner`: a plain loop in this process (tests, debugging).
 * :class:`PoolRunner`: the house's executor (``batch.open_executor``: a local process pool,
-  or a Dask cluster with ``scheduler``), with a progress line of runs done / total and runs
-  per second. ``engine="batch"`` (default) sends chunks of alike runs to each worker, which
+  or a Dask cluster with ``scheduler``), with a progress bar on a terminal (runs done / total,
+  runs per second, time left; quiet off a terminal and with ``quiet``). ``engine="batch"``
+  (default) sends chunks of alike runs to each worker, which
   steps a chunk in lockstep (``batch.map_outcomes``; the same outcomes as ``run_task``).
 """
 
@@ -84,26 +85,18 @@ class PoolRunner:
         if self.handle is None:
             raise RuntimeError("PoolRunner: use it inside `with`")
         total = len(tasks)
-        bar = batch.ProgressLine(self.label, total, self.stream,
-                                 enabled=False if self.quiet else None)
+        bar = batch.ProgressLine(self.label, total, self.stream, quiet=self.quiet)
         self._log(f"{self.label}: {total} runs on {self.description}")
         t0 = time.perf_counter()
         done = [0]
-        next_log = [0.1]
 
-        def progress(n: int) -> None:
-            done[0] += n
-            rate = bar.rate(done[0])
-            eta = (total - done[0]) / rate if rate > 0 else float("nan")
-            note = f"{rate:.1f} runs/s, {eta:.0f} s left"
-            bar.update(done[0], f"{eta:.0f} s left")  # the bar adds the runs/s itself
-            if not bar.tty and not self.quiet and done[0] / total >= next_log[0]:
-                next_log[0] += 0.1
-                self._log(f"{self.label}: {done[0]}/{total} runs, {note}")
+        def finished(_: int, __: RunOutcome) -> None:
+            done[0] += 1
+            bar.update(done[0])
 
-        try:
+        try:  # the bar moves per run and inside the batch engine's chunks (on_progress)
             out = batch.map_outcomes(self.handle, tasks, engine=self.engine,
-                                     on_result=lambda i, o: progress(1))
+                                     on_result=finished, on_progress=bar.update)
         finally:
             bar.close()
         dt = time.perf_counter() - t0

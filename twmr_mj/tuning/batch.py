@@ -170,7 +170,7 @@ def run_task(task: RunTask) -> RunOutcome:
     t0 = time.perf_counter()
     sc = from_dict(task.scenario, f"<task {task.tag!r}>")
     try:
-        result = loop.run(sc, plant_params=task.plant_params)
+        result = loop.run(sc, plant_params=task.plant_params, progress=_run_progress())
         reason = ""
         t_stop = sc.duration
     except loop.RunInterrupted:
@@ -199,8 +199,38 @@ def run_chunk(tasks: Sequence[RunTask]) -> list[RunOutcome]:
     from twmr_mj import lockstep
 
     _fixed_mmap_threshold()
-    out: list[RunOutcome] = lockstep.run_tasks(list(tasks), nthread=1)
+    out: list[RunOutcome] = lockstep.run_tasks(
+        list(tasks), nthread=1, on_progress=None if _RUNS_DONE is None else _add_runs)
     return out
+
+
+_RUNS_DONE: Any = None
+"""In a process-pool worker: the pool's shared count of runs' worth of work done (a
+``multiprocessing.Value("d")``, given by :func:`open_executor`), read by the main process for
+a progress bar between the results of whole chunks; None elsewhere (Dask, this process)."""
+
+
+def _add_runs(runs: float) -> None:
+    """Add ``runs`` runs' worth of work to the pool's shared count (:data:`_RUNS_DONE`)."""
+    counter = _RUNS_DONE
+    if counter is not None:
+        with counter.get_lock():
+            counter.value += runs
+
+
+def _run_progress() -> Callable[[float], None] | None:
+    """``loop.run``'s progress callback for a scalar run in a pool worker: the fraction done
+    added to the shared count as it grows (None when there is no count)."""
+    if _RUNS_DONE is None:
+        return None
+    last = [0.0]
+
+    def progress(fraction: float) -> None:
+        if fraction > last[0]:
+            _add_runs(fraction - last[0])
+            last[0] = fraction
+
+    return progress
 
 
 def check_engine(engine: str) -> str:
@@ -270,7 +300,43 @@ def auto_engine(tasks: Sequence[RunTask], workers: int) -> str:
 def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask], *,
                  engine: str = "auto",
                  on_result: Callable[[int, RunOutcome], None] | None = None,
-                 max_chunk: int = MAX_CHUNK) -> list[RunOutcome]:
+                 max_chunk: int = MAX_CHUNK,
+                 on_progress: Callable[[float], None] | None = None) -> list[RunOutcome]:
+    """:func:`_map_outcomes`; with ``on_progress``, also called about 5 times a second from
+    a thread with the runs' worth of work done so far (whole and partial runs, from the
+    pool's shared count: :attr:`ExecutorHandle.runs_done`; on Dask nothing is called), so a
+    progress bar moves inside the chunks of the batch engine."""
+    counter = handle.runs_done if isinstance(handle, ExecutorHandle) else None
+    if on_progress is None or counter is None:
+        return _map_outcomes(handle, tasks, engine=engine, on_result=on_result,
+                             max_chunk=max_chunk)
+    import threading
+
+    start = float(counter.value)
+    stop = threading.Event()
+
+    def poll() -> None:
+        while not stop.wait(PROGRESS_POLL):
+            on_progress(min(float(len(tasks)), float(counter.value) - start))
+
+    watcher = threading.Thread(target=poll, name="twmr-mj-progress", daemon=True)
+    watcher.start()
+    try:
+        return _map_outcomes(handle, tasks, engine=engine, on_result=on_result,
+                             max_chunk=max_chunk)
+    finally:
+        stop.set()
+        watcher.join()
+
+
+PROGRESS_POLL = 0.2
+"""Seconds between two reads of the shared progress count (:func:`map_outcomes`)."""
+
+
+def _map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask], *,
+                  engine: str = "auto",
+                  on_result: Callable[[int, RunOutcome], None] | None = None,
+                  max_chunk: int = MAX_CHUNK) -> list[RunOutcome]:
     """``[run_task(t) for t in tasks]`` on the executor with the chosen engine, in task order.
 
     ``engine="auto"`` (default) is the batch engine for large batches and the pool for small
@@ -389,8 +455,9 @@ ORPHAN_POLL = 0.5
 """Seconds between a pool worker's checks that the process which opened the pool is alive."""
 
 
-def _worker_init(main_pid: int | None = None) -> None:
-    """Process-pool worker start: leave Ctrl-C to the main process, and exit when orphaned.
+def _worker_init(main_pid: int | None = None, runs_done: Any = None) -> None:
+    """Process-pool worker start: leave Ctrl-C to the main process, and exit when orphaned;
+    keep the pool's shared progress count ``runs_done`` (:data:`_RUNS_DONE`).
 
     A main process killed with SIGKILL cannot shut its pool down, and its workers, which hold
     both ends of their task queue, never see it go: measured, the worker of a SIGKILLed tune
@@ -400,6 +467,8 @@ def _worker_init(main_pid: int | None = None) -> None:
     """
     import threading
 
+    global _RUNS_DONE
+    _RUNS_DONE = runs_done
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if main_pid is None:
         return
@@ -432,6 +501,9 @@ class ExecutorHandle:
     description: str
     _client: Any = None
     _respawn: Callable[[], cf.Executor] | None = None
+    runs_done: Any = None
+    """The workers' shared count of runs' worth of work done (a process pool's
+    ``multiprocessing.Value``; None on Dask): ``map_outcomes(on_progress=...)`` reads it."""
 
     @property
     def can_renew(self) -> bool:
@@ -533,12 +605,14 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch", "twmr_mj.lockstep"])
 
+    runs_done = ctx.Value("d", 0.0)
+
     def make() -> cf.Executor:
         return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init,
-                                      initargs=(os.getpid(),))
+                                      initargs=(os.getpid(), runs_done))
 
     return ExecutorHandle(make(), n, f"process pool ({n} worker{'s' if n > 1 else ''})",
-                          _respawn=make)
+                          _respawn=make, runs_done=runs_done)
 
 
 RETRIES = 2
@@ -697,63 +771,105 @@ def _stderr_line(line: str) -> None:
 
 # ---- progress ------------------------------------------------------------------------------
 class ProgressLine:
-    """A one-line progress bar on a terminal; plain lines (``log``) otherwise.
+    """A one-line progress bar on a terminal (the house's only one); plain lines (``log``)
+    otherwise. Quiet off a terminal and with ``enabled=False`` (``--quiet``): the bar is drawn
+    only on a terminal, and ``log`` lines are dropped when ``quiet``.
 
     Args:
         label: text before the bar.
         total: number of steps of the bar.
         stream: where to draw (default stderr).
-        enabled: force on/off (default: when the stream is a terminal).
-        unit: what is counted ("runs": done/total and runs per second), or None for a
-            percentage (a single run's progress).
+        enabled: force the bar on/off (default: when the stream is a terminal).
+        unit: what is counted ("runs": done/total, runs per second and the time left), or
+            None for a percentage (a single run's progress).
+        quiet: drop ``log`` lines too (``--quiet``).
+
+    ``update`` and ``log`` may be called from several threads (a poller of the workers'
+    progress beside the results coming in).
     """
 
     def __init__(self, label: str, total: int, stream: TextIO | None = None,
-                 enabled: bool | None = None, unit: str | None = "runs") -> None:
+                 enabled: bool | None = None, unit: str | None = "runs",
+                 quiet: bool = False) -> None:
+        import threading
+
         self.label = label
         self.unit = unit
         self.total = max(1, total)
         self.stream = stream if stream is not None else sys.stderr
-        self.tty = self.stream.isatty() if enabled is None else enabled
+        self.quiet = quiet
+        self.tty = (self.stream.isatty() if enabled is None else enabled) and not quiet
         self._drawn = False
         self._last = 0.0
+        self._done = 0.0
         self._t0 = time.monotonic()
+        self._lock = threading.Lock()
 
-    def rate(self, done: int) -> float:
+    def rate(self, done: float) -> float:
         """Steps done per second since the bar was made."""
         dt = time.monotonic() - self._t0
         return done / dt if dt > 0 else 0.0
 
-    def update(self, done: int, note: str = "", force: bool = False) -> None:
-        """Redraw the bar (at most 10 times a second unless ``force``), with the runs done per
-        second so far."""
+    def time_left(self, done: float) -> float:
+        """Seconds to the end at the rate so far (nan before anything is done)."""
+        rate = self.rate(done)
+        return (self.total - done) / rate if rate > 0 else math.nan
+
+    def update(self, done: float, note: str = "", force: bool = False) -> None:
+        """Redraw the bar (at most 10 times a second unless ``force``), with the runs done, per
+        second so far and the time left at that rate. ``done`` may be fractional (runs under
+        way) and never moves the bar back."""
         if not self.tty:
             return
-        now = time.monotonic()
-        if not force and done < self.total and now - self._last < 0.1:
-            return
-        self._last = now
-        frac = min(1.0, done / self.total)
-        n = int(30 * frac)
-        count = (f"{done}/{self.total} ({self.rate(done):.1f} {self.unit}/s)" if self.unit
-                 else f"{100 * frac:5.1f}%")
-        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {count} {note}\x1b[K")
-        self.stream.flush()
-        self._drawn = True
+        with self._lock:
+            done = max(done, self._done) if self.unit else done
+            self._done = done
+            now = time.monotonic()
+            if not force and done < self.total and now - self._last < 0.1:
+                return
+            self._last = now
+            frac = min(1.0, done / self.total)
+            n = int(30 * frac)
+            if self.unit:
+                count = (f"{int(done)}/{self.total} ({self.rate(done):.1f} {self.unit}/s, "
+                         f"{format_seconds(self.time_left(done))} left)")
+            else:
+                count = f"{100 * frac:5.1f}%"
+            self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {count} {note}"
+                              "\x1b[K")
+            self.stream.flush()
+            self._drawn = True
 
     def log(self, text: str) -> None:
-        """A line of its own (on a terminal: above the bar, which is redrawn next update)."""
-        if self.tty and self._drawn:
-            self.stream.write("\r\x1b[K")
-        self.stream.write(text + "\n")
-        self.stream.flush()
+        """A line of its own (on a terminal: above the bar, which is redrawn next update);
+        nothing with ``quiet``."""
+        if self.quiet:
+            return
+        with self._lock:
+            if self.tty and self._drawn:
+                self.stream.write("\r\x1b[K")
+            self.stream.write(text + "\n")
+            self.stream.flush()
 
     def close(self) -> None:
         """End the bar's line."""
-        if self.tty and self._drawn:
-            self.stream.write("\n")
-            self.stream.flush()
-            self._drawn = False
+        with self._lock:
+            if self.tty and self._drawn:
+                self.stream.write("\n")
+                self.stream.flush()
+                self._drawn = False
+
+
+def format_seconds(seconds: float) -> str:
+    """``"42 s"``, ``"3 min 05 s"``, ``"1 h 02 min"``; ``"?"`` for nan."""
+    if not math.isfinite(seconds):
+        return "?"
+    s = max(0, round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
 def percentile(values: Sequence[float], q: float) -> float:

@@ -219,7 +219,8 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
               handle: batch.ExecutorHandle | Any, *,
               on_result: Callable[[int, batch.RunOutcome], None] | None = None,
               tasks: Sequence[batch.RunTask] | None = None,
-              engine: str = "auto") -> SweepResult:
+              engine: str = "auto",
+              on_progress: Callable[[float], None] | None = None) -> SweepResult:
     """Run the sweep.
 
     Args:
@@ -228,6 +229,8 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
         seed: seed of the draws.
         handle: executor.
         on_result: progress callback ``(index, outcome)``.
+        on_progress: called with the runs' worth of work done as runs progress
+            (``batch.map_outcomes``).
         tasks: the tasks from :func:`prepare_tasks` if already built (validated).
         engine: ``batch`` (lockstep chunks) or ``pool`` (one run per worker task); the same
             numbers either way.
@@ -241,7 +244,8 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
     if tasks is None:
         tasks = prepare_tasks(bases, draws)
     t0 = time.perf_counter()
-    outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result)
+    outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result,
+                              on_progress=on_progress)
     per: dict[str, list[batch.RunOutcome]] = {c: [] for c in bases}
     for o in outs:
         per[o.tag[0]].append(o)

@@ -268,7 +268,9 @@ class TuneResult:
 
 
 Progress = Callable[[str, Mapping[str, Any]], None]
-"""``progress(event, info)``: ``"run"`` after each run (info: iteration, done, total, best),
+"""``progress(event, info)``: ``"run"`` after each run and, between them, as runs progress
+(info: iteration, done (runs of the iteration done; fractional while runs are under way),
+total, best),
 ``"iteration"`` after each iteration (info: iteration, best, mean, elapsed)."""
 
 
@@ -533,7 +535,14 @@ def tune_many(configs: Sequence[TuneConfig], handle: batch.ExecutorHandle | Any,
                 progress("run", {"iteration": it, "done": done[0], "total": total,
                                  "best": best_so_far})
 
-        outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result)
+        def on_progress(runs: float, done: list[int] = done, it: int = it,
+                        total: int = total, best_so_far: float = best_so_far) -> None:
+            if progress is not None:  # runs under way: the workers' shared count
+                progress("run", {"iteration": it, "done": max(float(done[0]), runs),
+                                 "total": total, "best": best_so_far})
+
+        outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result,
+                                  on_progress=None if progress is None else on_progress)
         elapsed = time.perf_counter() - t0
         for t, (a, b) in zip(active, spans, strict=True):
             t.tell(outs[a:b], elapsed)
