@@ -272,3 +272,31 @@ def test_validate_readme_rewrites_its_block_only(tmp_path: Path) -> None:
         assert cli.main(["validate", "--model", "simplified", "--readme", str(bare)]) == 2
     assert "no <!-- validate-simplified:begin --> marker" in err.getvalue()
     assert bare.read_text() == "no markers\n"
+
+
+def test_sweep_box_plot_colours_controllers_and_counts_the_stopped(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch
+                                                                   ) -> None:
+    from twmr_mj.tuning import sweep
+
+    def outcome(iae: float, completed: bool = True) -> SimpleNamespace:
+        return SimpleNamespace(completed=completed, iae=iae)
+
+    result = sweep.SweepResult("circle", ["bsmc", "bfsmc"], [{}] * 3, {
+        "bsmc": [outcome(0.1), outcome(0.2), outcome(0.3)],
+        "bfsmc": [outcome(0.1), outcome(0.2, completed=False), outcome(0.3)]}, seed=4)
+    monkeypatch.setattr(sweep, "penalised_metrics",
+                        lambda o: {"iae": o.iae, "itae": 2 * o.iae})
+    saved: list[Any] = []
+    monkeypatch.setattr(plots, "save", lambda fig, path, dpi=110: saved.append(fig) or path)
+    sweep.box_plot(result, tmp_path / "s.png")
+    fig = saved[0]
+    ax = fig.axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["BSMC", "BFSMC\n1 stopped"]
+    faces = [p.get_facecolor()[:3] for p in ax.patches]
+    import matplotlib.colors as mcolors
+
+    assert faces == [mcolors.to_rgb(plots.CONTROLLER_STYLE[c]["color"]) for c in ("bsmc",
+                                                                                 "bfsmc")]
+    assert "3 draws (seed 4)" in fig._suptitle.get_text() and "friction.right" in \
+        fig._suptitle.get_text()

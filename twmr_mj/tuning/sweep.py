@@ -268,22 +268,36 @@ def bases_for(base: Mapping[str, Any], controllers: Sequence[str],
 
 
 def box_plot(result: SweepResult, path: Path) -> Path:
-    """IAE and ITAE per controller as box plots (whiskers at the 5th/95th percentile; log
-    scale when the values span more than a decade)."""
+    """IAE and ITAE per controller as box plots in the controllers' colours (whiskers at the
+    5th/95th percentile; log scale when the values span more than a decade), the runs that
+    stopped counted under each box, what was drawn in the title."""
     from twmr_mj import plots
 
-    fig, axes = plots.subplots(1, len(result.metrics), figsize=(4.2 * len(result.metrics), 4.4))
+    st = plots.styles(result.controllers)
+    fig, axes = plots.subplots(1, len(result.metrics), figsize=(4.8 * len(result.metrics), 5.0),
+                               layout="constrained")
     for ax, m in zip(np.atleast_1d(axes), result.metrics, strict=True):
         data = [[v for v in result.values(c, m) if math.isfinite(v)]
                 for c in result.controllers]
-        ax.boxplot(data, whis=(5, 95), showfliers=True)
-        ax.set_xticks(range(1, len(result.controllers) + 1), result.controllers)
+        box = ax.boxplot(data, whis=(5, 95), showfliers=True, patch_artist=True,
+                         medianprops={"color": "k", "lw": 1.5})
+        for patch, c in zip(box["boxes"], result.controllers, strict=True):
+            patch.set(facecolor=st[c]["color"], alpha=0.35, edgecolor=st[c]["color"],
+                      linestyle=st[c]["linestyle"], lw=1.4)
+        stopped = [result.stopped(c) for c in result.controllers]
+        ax.set_xticks(range(1, len(result.controllers) + 1),
+                      [f"{st[c]['label']}\n{k} stopped" if k else st[c]["label"]
+                       for c, k in zip(result.controllers, stopped, strict=True)])
         unit = {"iae": "m s", "itae": "m s^2"}.get(m, "")
         flat = [v for row in data for v in row if v > 0]
         wide = bool(flat) and max(flat) > 10 * min(flat)  # log scale only for a wide spread
-        ax.set(ylabel=f"{m.upper()} [{unit}]", yscale="log" if wide else "linear",
+        ax.set(ylabel=f"{m.upper()} [{unit}]" + (" (log)" if wide else ""),
+               yscale="log" if wide else "linear",
                title=f"{m.upper()} over {len(result.draws)} draws")
         ax.grid(True, axis="y", which="both", alpha=0.3)
-    fig.suptitle(f"Monte Carlo sweep: {result.scenario} (seed {result.seed}); whiskers 5-95 %")
-    fig.tight_layout()
+    drawn = ", ".join(d.key.removeprefix("plant_change.").removeprefix("disturbances.torque.")
+                      for d in DISTRIBUTIONS if d.key != "seed")
+    fig.suptitle(f"Monte Carlo sweep: {result.scenario}, {len(result.draws)} draws (seed "
+                 f"{result.seed}); whiskers 5-95 %\ndrawn: {drawn} and the noise seed",
+                 fontsize=10)
     return plots.save(fig, path)
