@@ -245,3 +245,23 @@ def test_reproduce_notes_say_what_each_row_is() -> None:
     assert "no motor or supply limit" in reproduce.analytic_note("")
     assert "stopped: run stopped at t = 3 s / x" in reproduce.analytic_note(
         "run stopped at t = 3 s | x")
+
+
+def test_study_table_states_its_sign_and_the_numbers_follow_it(tmp_path: Path) -> None:
+    """The study's mean diff is BFSMC - BSMC (the opposite of eq 5.3): the printed line says
+    so, and the printed number is the BFSMC mean minus the BSMC mean of study.json."""
+    import json
+
+    from twmr_mj.commands.study import STUDY_SIGN
+
+    out = tmp_path / "s"
+    code, text, err = _cli(["study", "circle", "--quick", "--no-pareto", "--no-discretisation",
+                            "--out", str(out), "--workers", "1"])
+    assert code == 0, err
+    assert text.splitlines()[-1] == STUDY_SIGN
+    assert "BFSMC - BSMC" in STUDY_SIGN and "below 0: BFSMC's index is lower" in STUDY_SIGN
+    row = next(ln for ln in text.splitlines() if ln.split()[2:3] == ["iae"])
+    comp = next(c for c in json.loads((out / "study.json").read_text())["comparisons"]
+                if c["metric"] == "iae")
+    assert float(row.split()[3]) == pytest.approx(comp["mean_bfsmc"] - comp["mean_bsmc"],
+                                                  rel=1e-3, abs=1e-12)

@@ -51,6 +51,10 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
         assert (rep / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     assert "0.7606" in text and "0.3714" in text  # Table 5.3 and 5.4 values beside ours
     assert "95 % interval" in text and "within 5 %" not in text
+    assert "negative: BFSMC's index is lower" in text  # the sign of every improvement figure
+    assert "(BSMC - BFSMC) / BSMC x 100: positive when BFSMC's is lower" in text
+    assert (rep / "circle_sliding.png").exists()  # the sliding surfaces beside the overview
+    assert "| |\n" not in text.replace("| | |", "")  # every table row ends with its note
     assert (rep / "chattering.png").exists() and (rep / "ekf.png").exists()
     assert (rep / "study" / "study.json").is_file() and (rep / "study" / "report.md").is_file()
     new = readme.read_text()

@@ -300,3 +300,11 @@ def test_sweep_box_plot_colours_controllers_and_counts_the_stopped(tmp_path: Pat
                                                                                  "bfsmc")]
     assert "3 draws (seed 4)" in fig._suptitle.get_text() and "friction.right" in \
         fig._suptitle.get_text()
+
+
+def test_sweep_table_states_its_units() -> None:
+    from twmr_mj.tuning import sweep
+
+    result = sweep.SweepResult("circle", ["bsmc"], [{}], {"bsmc": []}, seed=0)
+    result._values["bsmc"] = {"iae": [0.1], "itae": [0.2]}
+    assert result.table().splitlines()[-1].startswith("units: IAE [m s], ITAE [m s^2]")

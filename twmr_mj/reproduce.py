@@ -266,7 +266,9 @@ def headline_table(study: Any, protocol: str = "shared") -> str:
     lines = [f"Shared outer loop; {len(d.draws())} draws per experiment (zero offset + "
              f"{d.n_offsets - 1} offsets, x {d.n_seeds} noise seeds), the same for both; verdicts "
              "from the 95 % interval of the paired difference BFSMC - BSMC (in brackets: its "
-             "mean relative to BSMC).", "",
+             "mean relative to BSMC; negative: BFSMC's index is lower). The thesis's "
+             "improvement is eq 5.3, (BSMC - BFSMC) / BSMC x 100: positive when BFSMC's is "
+             "lower.", "",
              "| experiment | BSMC IAE | BFSMC IAE | BFSMC - BSMC [95 % CI] | "
              + " | ".join(label for _, label in VERDICT_METRICS)
              + " | thesis improvement % | thesis claim |",

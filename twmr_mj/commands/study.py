@@ -66,6 +66,12 @@ def add_parser(sub: Any) -> None:
     st.set_defaults(func=run)
 
 
+STUDY_SIGN = ("mean diff = mean over the paired draws of BFSMC - BSMC, in the metric's unit "
+              "(report.md lists them); CI its confidence interval; n the valid pairs; below 0: "
+              "BFSMC's index is lower")
+"""The sign convention of the study's table (the opposite of eq 5.3's improvement)."""
+
+
 def run(args: argparse.Namespace) -> int:
     from twmr_mj import study
     from twmr_mj.study import report, runner
@@ -108,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
                 s = r.stats
                 print(f"{r.protocol:<8} {r.experiment:<30} {r.metric:<14} {s.mean_diff:>11.4g} "
                       f"{f'[{s.ci[0]:.3g}, {s.ci[1]:.3g}]':>25} {s.n:>4}  {s.verdict}")
+        print(STUDY_SIGN)
     print(f"wrote {', '.join(str(p) for p in written)} ({len(result.outcomes)} runs in "
           f"{result.elapsed:.0f} s)", file=sys.stderr)
     return 0

@@ -197,6 +197,8 @@ class SweepResult:
             lines.append(f"{c:<12} {row['iae']['median']:>11.4g} {row['iae']['p95']:>11.4g} "
                          f"{row['itae']['median']:>12.4g} {row['itae']['p95']:>11.4g} "
                          f"{row['stopped']:>5}/{row['runs']}")
+        lines.append("units: IAE [m s], ITAE [m s^2]; median and p95 (95th percentile) over the "
+                     "draws; stopped: runs that ended early / runs")
         return "\n".join(lines)
 
 
