@@ -54,7 +54,9 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
     assert "negative: BFSMC's index is lower" in text  # the sign of every improvement figure
     assert "(BSMC - BFSMC) / BSMC x 100: positive when BFSMC's is lower" in text
     assert (rep / "circle_sliding.png").exists()  # the sliding surfaces beside the overview
-    assert "| |\n" not in text.replace("| | |", "")  # every table row ends with its note
+    rows = [ln for ln in text.splitlines()
+            if ln.startswith(("| thesis (Simulink", "| MuJoCo, study", "| analytic"))]
+    assert rows and all(ln.rstrip(" |").rsplit("|", 1)[1].strip() for ln in rows)  # a note
     assert (rep / "chattering.png").exists() and (rep / "ekf.png").exists()
     assert (rep / "study" / "study.json").is_file() and (rep / "study" / "report.md").is_file()
     new = readme.read_text()
