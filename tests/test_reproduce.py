@@ -56,7 +56,7 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
     assert (rep / "circle_sliding.png").exists()  # the sliding surfaces beside the overview
     rows = [ln for ln in text.splitlines()
             if ln.startswith(("| thesis (Simulink", "| MuJoCo, study", "| analytic"))]
-    assert rows and all(ln.rstrip(" |").rsplit("|", 1)[1].strip() for ln in rows)  # a note
+    assert rows and all(ln.rstrip()[:-1].rsplit("|", 1)[1].strip() for ln in rows)  # a note
     assert (rep / "chattering.png").exists() and (rep / "ekf.png").exists()
     assert (rep / "study" / "study.json").is_file() and (rep / "study" / "report.md").is_file()
     new = readme.read_text()
