@@ -29,7 +29,7 @@ KEY=VALUE); --plot writes the run's figures; the recording options view or recor
 def add_parser(sub: Any) -> None:
     """Register ``scenario``."""
     p = sub.add_parser("scenario", description=DESCRIPTION,
-                         help="run one scenario and print its metrics")
+                       help="run one scenario and print its metrics")
     add_run_options(p)
     p.add_argument("--plot", metavar="DIR", nargs="?", const="",
                    help="write the run's figures (PNG) into DIR (default: out/scenario/)")

@@ -36,7 +36,7 @@ gains_file), the convergence figure and its JSON, and a checkpoint that --resume
 def add_parser(sub: Any) -> None:
     """Register ``tune``."""
     tn = sub.add_parser("tune", description=DESCRIPTION,
-                         help="PSO-tune a controller's gains on one or more scenarios")
+                        help="PSO-tune a controller's gains on one or more scenarios")
     tn.add_argument("scenarios", nargs="+", metavar="SCENARIO",
                     help="names or paths; with several, the cost is summed over them")
     tn.add_argument("--controller", type=_tunable,
