@@ -163,6 +163,12 @@ def test_validate_param_error_names_the_flag_not_the_class() -> None:
     assert "RobotParams" not in line
 
 
+def test_plant_change_error_names_the_key_not_the_class() -> None:
+    line = _one_line_error(*_cli(["scenario", "circle", "--set", "plant_change.d=0.9"]))
+    assert "key 'plant_change': plant_change.d = 0.9: expected 0 < d < caster_x" in line
+    assert "RobotParams" not in line
+
+
 # --- output that explains itself -------------------------------------------------------------
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -350,8 +351,9 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         noise_std = [math.sqrt(sensors["noise_power"] / sensors["noise_sample_time"])] * 3
     try:
         nominal.with_(**dict(data["plant_change"]))
-    except ParameterError as exc:
-        raise ScenarioError(f"{where}: key 'plant_change': {exc}") from None
+    except ParameterError as exc:  # named by the file's key, not by the dataclass's field
+        text = re.sub(r"RobotParams\.(\w+)", r"plant_change.\1", str(exc))
+        raise ScenarioError(f"{where}: key 'plant_change': {text}") from None
     torque = data["disturbances"]["torque"]
     force = data["disturbances"]["force"]
     slip = data["disturbances"]["slip"]
