@@ -437,7 +437,9 @@ def program_figure(report: Report, r: ProgramResult, supply: float | None = None
     a_xy.plot(mj.x[0], mj.y[0], "o", color="k", mfc="white", ms=7, label="start")
     a_xy.plot(an.x[-1], an.y[-1], "s", color="0.45", ms=7, label="end (analytic)")
     a_xy.plot(mj.x[-1], mj.y[-1], "x", color="#c55a11", ms=8, mew=2, label="end (MuJoCo)")
-    a_xy.set(xlabel="x [m]", ylabel="y [m]", title="path of A (the two curves overlap)")
+    a_xy.set(xlabel="x [m]", ylabel="y [m]",
+             title="path of A" + (" (the curves overlap: their difference is below)"
+                                  if r.position_m < BOUND_POSITION_M else ""))
     a_xy.set_aspect("equal", adjustable="datalim")
     if r.volts.size:
         a_v.plot(mj.t, r.volts[:, 0], "-", color="#1f4e79", lw=1.6, label="V_R (right)")
