@@ -19,7 +19,6 @@ Files: ``report.md`` and its figures, and the study's own report, JSON and CSV i
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
@@ -56,9 +55,9 @@ class Job:
     physics: str
 
 
-def run_job(job: Job) -> dict[str, Any]:
-    """One example run from the scenario's own start offset (a pure function of the job):
-    metrics, counts and a 10 ms trace."""
+def job_scenario(job: Job) -> scenario.Scenario:
+    """The scenario of an example run: the experiment's file and overrides, the controller,
+    and on the analytic plant the thesis's setting (ideal torques)."""
     from twmr_mj.study import experiments as exps
 
     e = exps.EXPERIMENTS[job.experiment] if job.experiment in exps.EXPERIMENTS else None
@@ -66,7 +65,13 @@ def run_job(job: Job) -> dict[str, Any]:
     overrides = [*(e.overrides if e is not None else ()), f"controller={job.controller}"]
     if job.physics == "analytic":  # the thesis's setting: ideal torques
         overrides.append(f'plant="{PHYSICS[job.physics][0]}"')
-    sc = scenario.load(name, overrides)
+    return scenario.load(name, overrides)
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """One example run from the scenario's own start offset (a pure function of the job):
+    metrics, counts and a 10 ms trace."""
+    sc = job_scenario(job)
     try:
         result = loop.run(sc, trace_every=0.01, physics=job.physics)
         stop = ""
@@ -101,9 +106,10 @@ def _fmt(v: float) -> str:
 
 def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
                   ) -> dict[str, list[str]]:
-    """Per experiment: x-y paths, tracking error and both wheel torques of the example runs
-    on MuJoCo (BSMC solid, BFSMC dashed, start and end marked); chattering in steady state
-    (figure 5.38); the EKF figure."""
+    """Per experiment: the example runs on MuJoCo, BSMC and BFSMC overlaid
+    (``run_plots.overview``: x-y with start and end, error on a log axis, v and omega against
+    the reference, both wheels' torques and voltages with their limits, windows shaded) and
+    their sliding surfaces; chattering in steady state (figure 5.38); the EKF figure."""
     from twmr_mj.study.report import figure_style
 
     with figure_style():
@@ -112,63 +118,98 @@ def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out:
 
 def _write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
                    ) -> dict[str, list[str]]:
-    from twmr_mj.plots import subplots
-    from twmr_mj.study.report import STYLE
+    from twmr_mj import plots, run_plots
 
     figs: dict[str, list[str]] = {}
     for e in names:
         tr = {c: results[Job(e, c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}
         if not all(tr.values()):
             continue
-        fig, ax = subplots(1, 3, figsize=(15, 4.4))
-        ref = tr["bsmc"]
-        ax[0].plot(ref["x_r"], ref["y_r"], color="0.6", lw=3, label="reference", zorder=1)
-        for c in ("bsmc", "bfsmc"):
-            t, st = tr[c], STYLE[c]
-            kw = {"color": st["color"], "linestyle": st["linestyle"], "label": st["label"]}
-            ax[0].plot(t["x"], t["y"], lw=1.2, zorder=2, **kw)
-            ax[0].plot(t["x"][0], t["y"][0], marker="o", color=st["color"], ms=6)
-            ax[0].plot(t["x"][-1], t["y"][-1], marker="s", color=st["color"], ms=6)
-            ax[1].semilogy(t["t"], np.maximum(t["e"], 1e-6), lw=1, **kw)
-            ax[2].plot(t["t"], t["tau_r"], lw=0.8, **{**kw, "label": f"{st['label']} tau_R"})
-            ax[2].plot(t["t"], t["tau_l"], lw=0.8, alpha=0.5,
-                       **{**kw, "label": f"{st['label']} tau_L"})
-        ax[0].set(xlabel="x [m]", ylabel="y [m]", title=f"{e}: x-y (o start, s end)")
-        ax[0].axis("equal")
-        ax[1].set(xlabel="t [s]", ylabel="position error e [m]", title="tracking error")
-        ax[2].set(xlabel="t [s]", ylabel="wheel torque [N m]", title="wheel torques")
-        for a in ax:
-            a.legend(loc="best")
-        fig.tight_layout()
-        name = f"{e}.png"
-        fig.savefig(out / name, dpi=110)
-        figs[e] = [name]
+        ctx = run_plots.context(job_scenario(Job(e, "bsmc", "mujoco")), list(tr),
+                                f"experiment {e}: example run from the scenario's start, "
+                                "MuJoCo")
+        plots.save(run_plots.overview(tr, ctx), out / f"{e}.png")
+        figs[e] = [f"{e}.png"]
+        fig_s = run_plots.sliding(tr, ctx)
+        if fig_s is not None:
+            plots.save(fig_s, out / f"{e}_sliding.png")
+            figs[e].append(f"{e}_sliding.png")
     if "circle" in names:  # figure 5.38: chattering on the circle, 2 s of steady state
-        fig, ax = subplots(figsize=(9, 3.6))
-        for c in ("bsmc", "bfsmc"):
-            t, st = results[Job("circle", c, "mujoco")]["trace"], STYLE[c]
-            window = (t["t"] >= 20) & (t["t"] <= 22)
-            ax.plot(t["t"][window], t["tau_r"][window], color=st["color"],
-                    linestyle=st["linestyle"], lw=1, label=f"{st['label']} tau_R")
-        ax.set(xlabel="t [s]", ylabel="tau_R [N m]",
-               title="circle: right wheel torque in steady state (figure 5.38's comparison)")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        fig.tight_layout()
-        fig.savefig(out / "chattering.png", dpi=110)
+        fig, axes = plots.subplots(2, 1, figsize=(10, 6.4), sharex=True, layout="constrained")
+        for ax, side, wheel in ((axes[0], "r", "right"), (axes[1], "l", "left")):
+            for c in ("bsmc", "bfsmc"):
+                t, st = results[Job("circle", c, "mujoco")]["trace"], plots.CONTROLLER_STYLE[c]
+                window = (t["t"] >= 20) & (t["t"] <= 22)
+                ax.plot(t["t"][window], t[f"tau_{side}"][window], color=st["color"],
+                        linestyle=st["linestyle"], lw=st["lw"], label=st["label"])
+            ax.set(ylabel=f"tau_{side.upper()} ({wheel} wheel) [N m]")
+        axes[1].set_xlabel("t [s]")
+        fig.suptitle("Chattering: wheel torques in steady state, t = 20-22 s (figure 5.38's "
+                     "comparison)\ncircle, 30 s, EKF pose, voltage plant, seed 0; example runs "
+                     "from the scenario's start (trace sampled every 10 ms)", fontsize=10)
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2,
+                   frameon=False)
+        plots.save(fig, out / "chattering.png")
         figs["chattering"] = ["chattering.png"]
-    fig, ax = subplots(1, 2, figsize=(12, 4.6))
-    for i, name in enumerate(EKF_CHECK):
+    ekf_runs = [*EKF_CHECK, *(["circle_noise_raw"] if Job("circle_noise_raw", "bsmc", "mujoco")
+                              in results else [])]
+    fig, ax = plots.subplots(1, len(ekf_runs), figsize=(5.2 * len(ekf_runs), 5.6),
+                             layout="constrained", squeeze=False)
+    for i, name in enumerate(ekf_runs):
         t = results[Job(name, "bsmc", "mujoco")]["trace"]
-        ax[i].plot(t["z_x"], t["z_y"], ".", ms=1, color="0.7", label="measurement")
-        ax[i].plot(t["x"], t["y"], "k-", lw=1.5, label="truth")
-        ax[i].plot(t["x_hat"], t["y_hat"], "--", color="#c00000", lw=1, label="EKF estimate")
-        ax[i].set(xlabel="x [m]", ylabel="y [m]", title=name)
-        ax[i].axis("equal")
-        ax[i].legend(loc="upper right")
-    fig.tight_layout()
-    fig.savefig(out / "ekf.png", dpi=110)
+        a = ax[0, i]
+        a.plot(t["z_x"], t["z_y"], ".", ms=1, color="0.65", label="pose measurement")
+        a.plot(t["x"], t["y"], "-", color="k", lw=1.6, label="truth")
+        raw = name.endswith("_raw")
+        if not raw:  # on the raw run the controller's pose is the measurement itself
+            a.plot(t["x_hat"], t["y_hat"], "--", color="#c00000", lw=1.1, label="EKF estimate")
+        rms = float(np.sqrt(np.mean((t["x_hat"] - t["x"]) ** 2 + (t["y_hat"] - t["y"]) ** 2)))
+        what = ("BSMC on the raw measurement, no EKF" if raw else "BSMC on the EKF estimate")
+        a.set(xlabel="x [m]", ylabel="y [m]",
+              title=f"{name}\n{what}\nRMS error of the pose it used: {1000 * rms:.3g} mm")
+        a.title.set_fontsize(9)
+        a.set_aspect("equal", adjustable="datalim")
+        a.grid(True, alpha=0.3)
+    handles: dict[str, Any] = {}
+    for a in ax[0]:
+        for h, lab in zip(*a.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    fig.suptitle("EKF under pose noise (section 5.3, figures 5.29-5.37): circle, 30 s, "
+                 "voltage plant, seed 0", fontsize=10)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=len(handles), frameon=False, markerscale=6)
+    plots.save(fig, out / "ekf.png")
     figs["ekf"] = ["ekf.png"]
     return figs
+
+
+def thesis_note(where: str) -> str:
+    """The note of a thesis row: where its numbers are and what they are."""
+    return (f"{where}: one Simulink run from one start; no reaching, steady-state or "
+            "chattering numbers published")
+
+
+def study_note(n_pairs: int, n_draws: int, fails: dict[str, int]) -> str:
+    """The note of a study row: what the means are over, and the failures by reason
+    (``StudyResult.failures``: stopped / saturated > half the run / steady error > 5 cm)."""
+    text = f"mean over the {n_pairs} of {n_draws} draws where neither failed"
+    if n_pairs == 0:
+        text = f"no valid pair of {n_draws} draws: not ranked"
+    words = {"stopped": "stopped early", "saturated": "saturated > half the run",
+             "steady-state": "steady error > 5 cm"}
+    if fails:
+        text += "; failed: " + ", ".join(f"{k} {words.get(why, why)}"
+                                         for why, k in sorted(fails.items()))
+    else:
+        text += "; no run failed"
+    return text
+
+
+def analytic_note(stop: str) -> str:
+    """The note of a thesis-style analytic row: one run, ideal torques, how it ended."""
+    ended = f"stopped: {stop.replace('|', '/')}" if stop else "completed"
+    return ("one run from the scenario's start; ideal torques, no motor or supply limit "
+            f"(saturated [s] is 0 by construction); {ended}")
 
 
 def _short_holds(study: Any, protocol: str, experiment: str) -> str:
@@ -225,7 +266,9 @@ def headline_table(study: Any, protocol: str = "shared") -> str:
     lines = [f"Shared outer loop; {len(d.draws())} draws per experiment (zero offset + "
              f"{d.n_offsets - 1} offsets, x {d.n_seeds} noise seeds), the same for both; verdicts "
              "from the 95 % interval of the paired difference BFSMC - BSMC (in brackets: its "
-             "mean relative to BSMC).", "",
+             "mean relative to BSMC; negative: BFSMC's index is lower). The thesis's "
+             "improvement is eq 5.3, (BSMC - BFSMC) / BSMC x 100: positive when BFSMC's is "
+             "lower.", "",
              "| experiment | BSMC IAE | BFSMC IAE | BFSMC - BSMC [95 % CI] | "
              + " | ".join(label for _, label in VERDICT_METRICS)
              + " | thesis improvement % | thesis claim |",
@@ -274,7 +317,10 @@ def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[
         if th:
             for c in ("bsmc", "bfsmc"):
                 md.append(f"| thesis (Simulink, one run) | {c.upper()} | "
-                          + " | ".join(_fmt(v) for v in th[c]) + " | | | | | |")
+                          + " | ".join(_fmt(v) for v in th[c])
+                          + f" | | | | | {thesis_note(e.where)} |")
+        n_draws = len(study.plan.design.draws())
+        fails_by = study.failures("shared", name)
         for c in ("bsmc", "bfsmc"):
             vals = []
             for m in ("itae", "iae", "ise", "reach_iae", "ss_iae", "chattering",
@@ -282,16 +328,14 @@ def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[
                 r = _row(study, "shared", name, m)
                 vals.append(_fmt(getattr(r.stats, f"mean_{c}")) if r else "-")
             r = _row(study, "shared", name, "iae")
-            n = f"mean of {r.stats.n} valid pairs" if r else ""
-            fails = getattr(r.stats, f"failures_{c}") if r else 0
-            note = n + (f"; {fails} failed runs" if fails else "")
+            note = study_note(r.stats.n if r else 0, n_draws, fails_by.get(c, {}))
             md.append(f"| MuJoCo, study | {c.upper()} | " + " | ".join(vals) + f" | {note} |")
         for c in ("bsmc", "bfsmc"):
             res = results.get(Job(name, c, "analytic"))
             if res is None:
                 continue
             m = res["metrics"]
-            note = res["stop"].replace("|", "/") if res["stop"] else ""
+            note = analytic_note(res["stop"])
             md.append(f"| {PHYSICS['analytic'][1]}, one run | {c.upper()} | "
                       + " | ".join(_fmt(m.get(k, math.nan)) for k in
                                    ("itae", "iae", "ise", "reach_iae", "ss_iae", "chattering",
@@ -328,12 +372,9 @@ README_END = "<!-- reproduce:end -->"
 
 def update_readme(readme: Path, table: str) -> None:
     """Replace the table between the reproduce markers in the README (written atomically)."""
-    text = readme.read_text(encoding="utf-8")
-    pattern = re.compile(re.escape(README_BEGIN) + ".*?" + re.escape(README_END), re.S)
-    if not pattern.search(text):
-        raise ValueError(f"{readme}: no {README_BEGIN} ... {README_END} markers")
-    new = pattern.sub(lambda _: f"{README_BEGIN}\n{table}\n{README_END}", text)
-    atomic.write_text(readme, new)
+    from twmr_mj import readme_block
+
+    readme_block.replace_block(readme, "reproduce", table)
 
 
 def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
@@ -357,7 +398,20 @@ def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
         todo = jobs(names)
         handle = pool.handle if executor is None else executor
         assert handle is not None
-        results = dict(zip(todo, batch.map_runs(handle, run_job, todo), strict=True))
+        bar = batch.ProgressLine("reproduce: example runs", len(todo), quiet=quiet)
+        bar.log(f"reproduce: {len(todo)} example runs (figures, the analytic plant's rows) "
+                f"on {pool.description}")
+        count = [0]
+
+        def ran(_: int, __: dict[str, Any]) -> None:
+            count[0] += 1
+            bar.update(count[0])
+
+        try:
+            results = dict(zip(todo, batch.map_runs(handle, run_job, todo, on_result=ran),
+                               strict=True))
+        finally:
+            bar.close()
     out.mkdir(parents=True, exist_ok=True)
     write_report(study, out / "study")
     figs = write_figures(results, names, out)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -27,6 +28,7 @@ from twmr_mj import paths, plugins, references
 from twmr_mj import robot as robot_mod
 from twmr_mj import scenario_schema as schema
 from twmr_mj.checks import NUMBER
+from twmr_mj.names import did_you_mean
 from twmr_mj.params import ParameterError, RobotParams
 from twmr_mj.scenario_schema import (
     CONTROLLERS,
@@ -246,8 +248,10 @@ def resolve_path(name_or_path: str, search: Sequence[str | Path] = ()) -> Path:
         candidate = folder / f"{name_or_path}.toml"
         if candidate.is_file():
             return candidate
-    raise ScenarioError(f"{name_or_path}: no scenario of that name; expected one of "
-                        f"{', '.join(list_scenarios(search))} or a path to a .toml file")
+    known = list_scenarios(search)
+    raise ScenarioError(f"{name_or_path}: no scenario of that name"
+                        f"{did_you_mean(name_or_path, known)}; expected one of "
+                        f"{', '.join(known)} or a path to a .toml file")
 
 
 def list_scenarios(search: Sequence[str | Path] = ()) -> list[str]:
@@ -273,9 +277,11 @@ def _robot_value(value: Any, base: Path | None) -> Any:
 
 
 def load(name_or_path: str, overrides: Sequence[str] = (),
-         search: Sequence[str | Path] = ()) -> Scenario:
+         search: Sequence[str | Path] = (), *, overrides_from: str = "--set") -> Scenario:
     """Load, override (``--set``) and validate a scenario; a name is looked up in ``search``
-    (a user's folders) before the shipped ``scenarios/``."""
+    (a user's folders) before the shipped ``scenarios/``. ``overrides_from`` names where the
+    overrides came from in an error (``--set``, or the flags the command line turned into
+    overrides, e.g. ``--duration -1``)."""
     path = resolve_path(name_or_path, search)
     where = str(path)
     try:
@@ -290,7 +296,7 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
         raw["robot"] = _with_where(where, _robot_value, raw["robot"], path.parent)
     if overrides:
         raw = _apply_overrides(raw, overrides)
-        _validate_scenario(raw, f"{where} (with --set)")
+        _validate_scenario(raw, f"{where} (with {overrides_from})")
         if "robot" in raw:  # a --set robot=FILE: relative to the working folder
             raw["robot"] = _with_where(where, _robot_value, raw["robot"], None)
     base = DEFAULTS
@@ -388,8 +394,9 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         raise ScenarioError(f"{where}: key 'caster': {_caster_terms(str(exc))}") from None
     try:
         nominal.with_(**dict(data["plant_change"]))
-    except ParameterError as exc:
-        raise ScenarioError(f"{where}: key 'plant_change': {exc}") from None
+    except ParameterError as exc:  # named by the file's key, not by the dataclass's field
+        text = re.sub(r"RobotParams\.(\w+)", r"plant_change.\1", str(exc))
+        raise ScenarioError(f"{where}: key 'plant_change': {text}") from None
     torque = data["disturbances"]["torque"]
     force = data["disturbances"]["force"]
     slip = data["disturbances"]["slip"]

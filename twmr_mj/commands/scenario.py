@@ -11,30 +11,40 @@ from twmr_mj.commands.common import (
     dumps,
     format_metrics,
     load_scenario,
+    output_dir,
     run_one,
+    say_default,
     stop_code,
-    writable_dir,
 )
 from twmr_mj.commands.outputs import Outputs, add_recording_options
+
+DESCRIPTION = """\
+Run one scenario (a name from `twmr-mj list` or a path to a .toml) on the MuJoCo robot and
+print its tracking metrics with units, the initial offset and the counts of the EKF and the
+actuator. Flags override the file's keys (--controller, --duration, --seed, --robot, --set
+KEY=VALUE); --plot writes the run's figures; the recording options view or record it. Exit
+0 completed, 2 bad input, 3 the run stopped early."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``scenario``."""
-    p = sub.add_parser("scenario", help="run one scenario and print its metrics")
+    p = sub.add_parser("scenario", description=DESCRIPTION,
+                       help="run one scenario and print its metrics")
     add_run_options(p)
-    p.add_argument("--plot", metavar="DIR", help="write the thesis's figures (PNG) into DIR")
+    p.add_argument("--plot", metavar="DIR", nargs="?", const="",
+                   help="write the run's figures (PNG) into DIR (default: out/scenario/)")
     add_recording_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from twmr_mj import plots
+    from twmr_mj import plots, run_plots
 
     sc = load_scenario(args)
-    plot_dir = writable_dir(args.plot) if args.plot else None
+    plot_dir = output_dir(args.plot, "scenario", "--plot") if args.plot is not None else None
     outputs = Outputs.open(args, [sc], [""])
     with outputs:
-        result = run_one(sc, plot_dir is not None, outputs.recorders(""))
+        result = run_one(sc, plot_dir is not None, outputs.recorders(""), args.quiet)
         outputs.finish()
     if args.json:
         print(dumps(result.summary()))
@@ -43,8 +53,14 @@ def run(args: argparse.Namespace) -> int:
     if result.message:
         print(f"twmr-mj: {result.message}", file=sys.stderr)
     if plot_dir is not None and result.trace:
-        for path in plots.run_figures(result.trace, f"{sc.name} {sc.controller}", plot_dir,
-                                      f"{sc.name}_{sc.controller}"):
+        if not args.plot:
+            say_default(plot_dir, "--plot DIR")
+        for path in run_plots.write_all({sc.controller: result.trace},
+                                        run_plots.context(sc, [sc.controller]), plot_dir,
+                                        f"{sc.name}_{sc.controller}"):
             print(f"wrote {path}", file=sys.stderr)
+        path = plots.pose_figure(result.trace, f"{sc.name} {sc.controller}",
+                                 plot_dir / f"{sc.name}_{sc.controller}_pose.png")
+        print(f"wrote {path}", file=sys.stderr)
     outputs.linger()
     return stop_code(result)

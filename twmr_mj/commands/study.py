@@ -9,20 +9,30 @@ from typing import Any
 
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.commands.batching import add_batch_options_no_duration
-from twmr_mj.commands.common import UsageError, dumps, writable_dir
+from twmr_mj.commands.common import UsageError, dumps, output_dir, say_default
 from twmr_mj.scenario import ScenarioError
+
+DESCRIPTION = """\
+BSMC against BFSMC as an experiment: per experiment both inner loops behind one shared outer
+loop on the same draws (the zero offset and a Latin hypercube of initial offsets, each with
+several noise seeds), the mean paired difference BFSMC - BSMC with a cluster-bootstrap
+interval and a verdict, failures flagged and never ranked, reaching phase and steady state
+apart; optional Pareto and control-period sweeps. Writes report.md, forest and Pareto
+figures, study.json and runs.csv. About 7.5 minutes on 2 cores for every experiment."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``study``."""
-    st = sub.add_parser("study", help="BSMC vs BFSMC on the same draws (offsets x noise seeds):"
-                                      " paired differences, intervals, verdicts, a report")
+    st = sub.add_parser(
+        "study", description=DESCRIPTION,
+        help="BSMC vs BFSMC on the same draws (offsets x noise seeds): paired differences, "
+             "intervals, verdicts, a report")
     st.add_argument("experiments", nargs="*", metavar="EXPERIMENT",
                     help="experiments to run (default: all; names in twmr_mj/study/"
                          "experiments.py)")
-    st.add_argument("--out", default="study", metavar="DIR",
+    st.add_argument("--out", metavar="DIR",
                     help="study folder for report.md, figures, study.json, runs.csv "
-                         "(default: ./study)")
+                         "(default: out/study/)")
     st.add_argument("--force", action="store_true", help="write into an existing folder")
     st.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     st.add_argument("--offsets", type=int, help="Latin-hypercube initial offsets besides the "
@@ -56,6 +66,12 @@ def add_parser(sub: Any) -> None:
     st.set_defaults(func=run)
 
 
+STUDY_SIGN = ("mean diff = mean over the paired draws of BFSMC - BSMC, in the metric's unit "
+              "(report.md lists them); CI its confidence interval; n the valid pairs; below 0: "
+              "BFSMC's index is lower")
+"""The sign convention of the study's table (the opposite of eq 5.3's improvement)."""
+
+
 def run(args: argparse.Namespace) -> int:
     from twmr_mj import study
     from twmr_mj.study import report, runner
@@ -65,16 +81,19 @@ def run(args: argparse.Namespace) -> int:
     config = _config(args)
     try:
         plan = study.plan_study(config)
-        out = writable_dir(args.out, "--out")
+        out = output_dir(args.out, "study", "--out")
         if out.exists() and not args.force:
-            raise UsageError(f"--out {args.out}: the study folder exists; use --force to "
+            raise UsageError(f"--out {out}: the study folder exists; use --force to "
                              "write into it")
         engine = args.engine or "auto"
-        pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine)
+        pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine,
+                                 quiet=args.quiet)
     except (study.StudyError, BatchError, ValueError) as exc:
         if isinstance(exc, ScenarioError):
             raise
         raise UsageError(str(exc)) from None
+    if not args.out:
+        say_default(out, "--out DIR")
     try:
         with pool:
             if args.retune:
@@ -95,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
                 s = r.stats
                 print(f"{r.protocol:<8} {r.experiment:<30} {r.metric:<14} {s.mean_diff:>11.4g} "
                       f"{f'[{s.ci[0]:.3g}, {s.ci[1]:.3g}]':>25} {s.n:>4}  {s.verdict}")
+        print(STUDY_SIGN)
     print(f"wrote {', '.join(str(p) for p in written)} ({len(result.outcomes)} runs in "
           f"{result.elapsed:.0f} s)", file=sys.stderr)
     return 0

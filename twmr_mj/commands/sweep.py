@@ -13,13 +13,28 @@ from twmr_mj.commands.batching import (
     batch_scenario,
     open_batch_executor,
 )
-from twmr_mj.commands.common import UsageError, dumps, writable_file
+from twmr_mj.commands.common import (
+    UsageError,
+    check_gain_sets,
+    dumps,
+    output_file,
+    say_default,
+)
+from twmr_mj.names import CONTROLLER_WORDS, did_you_mean
+
+DESCRIPTION = """\
+Monte Carlo robustness: N draws of the plant (mass, inertia, wheel friction), the pose noise
+and the disturbance, each run with every controller named, on a process pool or a Dask
+cluster. Prints percentiles of ITAE and IAE and the failures per controller and writes a box
+plot. About 1-2 s per 10 runs per core after the first batch run's compile."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``sweep``."""
-    sw = sub.add_parser("sweep", help="Monte Carlo robustness: N draws of the plant, noise "
-                                      "and disturbance, every controller")
+    sw = sub.add_parser(
+        "sweep", description=DESCRIPTION,
+        help="Monte Carlo robustness: N draws of the plant, noise and disturbance, every "
+             "controller")
     sw.add_argument("scenario", help="a name from scenarios/ or a path to a scenario file")
     sw.add_argument("-n", "--draws", type=int, default=100, help="number of draws (default 100)")
     sw.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
@@ -28,7 +43,7 @@ def add_parser(sub: Any) -> None:
     sw.add_argument("--gains", action="append", default=[], metavar="FILE.toml",
                     help="a gains file (from tune) for its controller; repeatable")
     sw.add_argument("--plot", metavar="FILE.png",
-                    help="box plot to write (default SCENARIO_sweep.png)")
+                    help="box plot to write (default out/sweep/SCENARIO_sweep.png)")
     add_batch_options(sw)
     sw.set_defaults(func=run)
 
@@ -47,7 +62,9 @@ def _sweep(args: argparse.Namespace) -> int:
     for c in controllers:
         if c not in scenario_mod.CONTROLLERS:
             raise UsageError(f"--controllers {args.controllers}: {c!r} is not one of "
-                             f"{', '.join(scenario_mod.CONTROLLERS)}")
+                             f"{', '.join(scenario_mod.CONTROLLERS)}"
+                             f"{did_you_mean(c, scenario_mod.CONTROLLERS, CONTROLLER_WORDS)}")
+    check_gain_sets(args.set, controllers)
     tuned: dict[str, dict[str, dict[str, float]]] = {}
     for path in args.gains:
         gf = gains.load_gains(path)
@@ -61,9 +78,10 @@ def _sweep(args: argparse.Namespace) -> int:
     engine = args.engine
     draws = sweep.make_draws(args.draws, args.seed)
     tasks = sweep.prepare_tasks(bases, draws)
-    plot = writable_file(args.plot or f"{bases[controllers[0]]['name']}_sweep.png", "--plot")
+    plot = output_file(args.plot, "sweep", f"{bases[controllers[0]]['name']}_sweep.png",
+                       "--plot")
     with open_batch_executor(args) as handle:
-        bar = batch.ProgressLine(f"sweep {args.scenario}", len(tasks))
+        bar = batch.ProgressLine(f"sweep {args.scenario}", len(tasks), quiet=args.quiet)
         bar.log(f"sweep {args.scenario}: {args.draws} draws x {len(controllers)} controllers "
                 f"= {len(tasks)} runs on {handle.description}")
         count = [0]
@@ -74,7 +92,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
         try:
             result = sweep.run_sweep(bases, args.draws, args.seed, handle, on_result=on_result,
-                                     tasks=tasks, engine=engine)
+                                     tasks=tasks, engine=engine, on_progress=bar.update)
         finally:
             bar.close()
     if args.json:
@@ -83,5 +101,8 @@ def _sweep(args: argparse.Namespace) -> int:
         print(result.table())
         for d in sweep.DISTRIBUTIONS:
             print(f"  drawn: {d.describe()}")
+    if not args.plot:
+        say_default(plot.parent, "--plot FILE.png")
+    plot.parent.mkdir(parents=True, exist_ok=True)
     print(f"wrote {sweep.box_plot(result, plot)}", file=sys.stderr)
     return 0

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 from twmr_mj import scenario as scenario_mod
@@ -14,16 +17,30 @@ from twmr_mj.commands.batching import (
     batch_scenario,
     open_batch_executor,
 )
-from twmr_mj.commands.common import UsageError, dumps, writable_file
+from twmr_mj.commands.common import (
+    UsageError,
+    check_gain_sets,
+    dumps,
+    output_file,
+    say_default,
+)
+from twmr_mj.names import CONTROLLER_WORDS, did_you_mean
+
+DESCRIPTION = """\
+Tune an inner loop's gains by particle swarm optimisation: every particle runs every scenario
+named, the cost is the summed index (ITAE by default, optionally plus a weighted effort),
+runs go to a process pool or a Dask cluster. Writes a gains TOML (for --gains or a scenario's
+gains_file), the convergence figure and its JSON, and a checkpoint that --resume continues."""
 
 
 def add_parser(sub: Any) -> None:
     """Register ``tune``."""
-    tn = sub.add_parser("tune", help="PSO-tune a controller's gains on one or more scenarios")
+    tn = sub.add_parser("tune", description=DESCRIPTION,
+                        help="PSO-tune a controller's gains on one or more scenarios")
     tn.add_argument("scenarios", nargs="+", metavar="SCENARIO",
                     help="names or paths; with several, the cost is summed over them")
-    tn.add_argument("--controller", choices=("bsmc", "bfsmc"),
-                    help="inner loop to tune (default: the first scenario's)")
+    tn.add_argument("--controller", type=_tunable,
+                    help="inner loop to tune: bsmc or bfsmc (default: the first scenario's)")
     tn.add_argument("--cost", default="itae", help="itae (default), iae, ise or mse")
     tn.add_argument("--effort-weight", type=float, default=0.0, metavar="W",
                     help="add W x control effort int tau^2 dt to the cost (default 0)")
@@ -39,12 +56,25 @@ def add_parser(sub: Any) -> None:
     tn.add_argument("--random-start", action="store_true",
                     help="do not put the scenario's current gains in the initial swarm")
     tn.add_argument("--out", metavar="FILE.toml",
-                    help="gains file to write (default SCENARIO_CONTROLLER.toml); the "
+                    help="gains file to write (default out/tune/SCENARIO_CONTROLLER.toml); the "
                          "convergence .png/.json and the checkpoint go beside it")
     tn.add_argument("--resume", action="store_true",
                     help="continue from the checkpoint beside --out")
     add_batch_options(tn)
     tn.set_defaults(func=run)
+
+
+TUNABLE = ("bsmc", "bfsmc")
+"""The inner loops ``tune`` searches the gains of (the sliding-mode ones)."""
+
+
+def _tunable(value: str) -> str:
+    """``--controller`` of tune: bsmc or bfsmc, with a hint for a near miss."""
+    if value in TUNABLE:
+        return value
+    raise argparse.ArgumentTypeError(
+        f"invalid choice: {value!r}{did_you_mean(value, TUNABLE, CONTROLLER_WORDS)} (choose "
+        "from bsmc, bfsmc: the sliding-mode and the fuzzy sliding-mode inner loop)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,7 +90,7 @@ def _tune(args: argparse.Namespace) -> int:
     config = _config(args)
     controller = config.vector.controller
     names = "+".join(config.names)
-    out = writable_file(args.out or f"{names}_{controller}.toml", "--out")
+    out = output_file(args.out, "tune", f"{names}_{controller}.toml", "--out")
     paths = tune.output_paths(out)
     if args.resume and not paths["checkpoint"].is_file():
         raise UsageError(f"--resume: no checkpoint at {paths['checkpoint']}")
@@ -68,7 +98,8 @@ def _tune(args: argparse.Namespace) -> int:
         tune.check_checkpoint(paths["checkpoint"], config)  # one line before any worker
     command = "twmr-mj tune " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["tune"] else ""
     # one tune per checkpoint (and so per set of outputs): a second one is refused
-    with open_batch_executor(args) as handle, tune.CheckpointLock(paths["checkpoint"]):
+    with open_batch_executor(args) as handle, _made(out, not args.out), \
+            tune.CheckpointLock(paths["checkpoint"]):
         bar, progress = _progress(args, config, handle.description)
         try:
             result = tune.tune(config, handle, checkpoint=paths["checkpoint"],
@@ -89,12 +120,23 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _made(out: Path, default: bool) -> Iterator[None]:
+    """The gains file's folder, made once the workers are up (every input checked); the
+    default one named on stderr."""
+    if default:
+        say_default(out.parent, "--out FILE.toml")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    yield
+
+
 def _config(args: argparse.Namespace) -> Any:
     """The ``TuneConfig`` the options describe (checked: gains, bounds, cost, scenarios)."""
     from twmr_mj.tuning import gains, tune
 
     controller = args.controller or scenario_mod.load(args.scenarios[0], args.set,
                                                       search=args.scenario_dirs).controller
+    check_gain_sets(args.set, [controller])
     vec = gains.gain_vector(controller)
     vec = vec.with_bounds(
         gains.parse_vector(args.lb, "lb") if args.lb else None,
@@ -115,7 +157,8 @@ def _progress(args: argparse.Namespace, config: Any, where: str) -> tuple[Any, A
     names = "+".join(config.names)
     controller = config.vector.controller
     total = args.particles * len(config.scenarios)
-    bar = batch.ProgressLine(f"tune {names} {controller}", total * args.iterations)
+    bar = batch.ProgressLine(f"tune {names} {controller}", total * args.iterations,
+                             quiet=args.quiet)
     bar.log(f"tune {controller} on {names}: {len(config.vector)} gains, {args.particles} "
             f"particles x {args.iterations} iterations x {len(config.scenarios)} scenario(s) = "
             f"{total * args.iterations} runs, cost {config.cost.label}, on {where}")

@@ -197,6 +197,8 @@ class SweepResult:
             lines.append(f"{c:<12} {row['iae']['median']:>11.4g} {row['iae']['p95']:>11.4g} "
                          f"{row['itae']['median']:>12.4g} {row['itae']['p95']:>11.4g} "
                          f"{row['stopped']:>5}/{row['runs']}")
+        lines.append("units: IAE [m s], ITAE [m s^2]; median and p95 (95th percentile) over the "
+                     "draws; stopped: runs that ended early / runs")
         return "\n".join(lines)
 
 
@@ -219,7 +221,8 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
               handle: batch.ExecutorHandle | Any, *,
               on_result: Callable[[int, batch.RunOutcome], None] | None = None,
               tasks: Sequence[batch.RunTask] | None = None,
-              engine: str = "auto") -> SweepResult:
+              engine: str = "auto",
+              on_progress: Callable[[float], None] | None = None) -> SweepResult:
     """Run the sweep.
 
     Args:
@@ -228,6 +231,8 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
         seed: seed of the draws.
         handle: executor.
         on_result: progress callback ``(index, outcome)``.
+        on_progress: called with the runs' worth of work done as runs progress
+            (``batch.map_outcomes``).
         tasks: the tasks from :func:`prepare_tasks` if already built (validated).
         engine: ``batch`` (lockstep chunks) or ``pool`` (one run per worker task); the same
             numbers either way.
@@ -241,7 +246,8 @@ def run_sweep(bases: Mapping[str, Mapping[str, Any]], n: int, seed: int,
     if tasks is None:
         tasks = prepare_tasks(bases, draws)
     t0 = time.perf_counter()
-    outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result)
+    outs = batch.map_outcomes(handle, tasks, engine=engine, on_result=on_result,
+                              on_progress=on_progress)
     per: dict[str, list[batch.RunOutcome]] = {c: [] for c in bases}
     for o in outs:
         per[o.tag[0]].append(o)
@@ -264,23 +270,36 @@ def bases_for(base: Mapping[str, Any], controllers: Sequence[str],
 
 
 def box_plot(result: SweepResult, path: Path) -> Path:
-    """IAE and ITAE per controller as box plots (whiskers at the 5th/95th percentile; log
-    scale when the values span more than a decade)."""
-    from twmr_mj.plots import subplots
+    """IAE and ITAE per controller as box plots in the controllers' colours (whiskers at the
+    5th/95th percentile; log scale when the values span more than a decade), the runs that
+    stopped counted under each box, what was drawn in the title."""
+    from twmr_mj import plots
 
-    fig, axes = subplots(1, len(result.metrics), figsize=(4.2 * len(result.metrics), 4.4))
+    st = plots.styles(result.controllers)
+    fig, axes = plots.subplots(1, len(result.metrics), figsize=(4.8 * len(result.metrics), 5.0),
+                               layout="constrained")
     for ax, m in zip(np.atleast_1d(axes), result.metrics, strict=True):
         data = [[v for v in result.values(c, m) if math.isfinite(v)]
                 for c in result.controllers]
-        ax.boxplot(data, whis=(5, 95), showfliers=True)
-        ax.set_xticks(range(1, len(result.controllers) + 1), result.controllers)
+        box = ax.boxplot(data, whis=(5, 95), showfliers=True, patch_artist=True,
+                         medianprops={"color": "k", "lw": 1.5})
+        for patch, c in zip(box["boxes"], result.controllers, strict=True):
+            patch.set(facecolor=st[c]["color"], alpha=0.35, edgecolor=st[c]["color"],
+                      linestyle=st[c]["linestyle"], lw=1.4)
+        stopped = [result.stopped(c) for c in result.controllers]
+        ax.set_xticks(range(1, len(result.controllers) + 1),
+                      [f"{st[c]['label']}\n{k} stopped" if k else st[c]["label"]
+                       for c, k in zip(result.controllers, stopped, strict=True)])
         unit = {"iae": "m s", "itae": "m s^2"}.get(m, "")
         flat = [v for row in data for v in row if v > 0]
         wide = bool(flat) and max(flat) > 10 * min(flat)  # log scale only for a wide spread
-        ax.set(ylabel=f"{m.upper()} [{unit}]", yscale="log" if wide else "linear",
+        ax.set(ylabel=f"{m.upper()} [{unit}]" + (" (log)" if wide else ""),
+               yscale="log" if wide else "linear",
                title=f"{m.upper()} over {len(result.draws)} draws")
         ax.grid(True, axis="y", which="both", alpha=0.3)
-    fig.suptitle(f"Monte Carlo sweep: {result.scenario} (seed {result.seed}); whiskers 5-95 %")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    drawn = ", ".join(d.key.removeprefix("plant_change.").removeprefix("disturbances.torque.")
+                      for d in DISTRIBUTIONS if d.key != "seed")
+    fig.suptitle(f"Monte Carlo sweep: {result.scenario}, {len(result.draws)} draws (seed "
+                 f"{result.seed}); whiskers 5-95 %\ndrawn: {drawn} and the noise seed",
+                 fontsize=10)
+    return plots.save(fig, path)
