@@ -40,6 +40,9 @@ TODAY_DEFAULTS: dict[str, Any] = {
         "bfsmc": {"beta_v": 10.0, "beta_w": 10.0, "k_s_v": 10.0, "k_sdot_v": 0.01,
                   "k_u_v": 3.0, "k_s_w": 10.0, "k_sdot_w": 0.01, "k_u_w": 5.0},
         "pi": {"kp_v": 20.0, "ki_v": 100.0, "kp_w": 20.0, "ki_w": 100.0},
+        # issue 17: the adaptation laws on top of [gains.bsmc] / [gains.bfsmc]
+        **{c: {"gamma_v": 2.0, "gamma_w": 2.0, "eps_v": 0.02, "eps_w": 0.02,
+               "k_min_ratio": 0.25, "k_max_ratio": 4.0} for c in ("absmc", "abfsmc")},
     },
     "sensors": {"pose_rate": 100.0, "pose_noise_std": [0.002, 0.002, 0.002],
                 "encoder_noise_std": 0.0, "noise_power": 0.0, "noise_sample_time": 0.001},
@@ -113,7 +116,9 @@ def test_every_key_has_a_unit_and_a_doc() -> None:
     unitless_numbers = {k.path for k in leaf_keys()
                         if k.rule.type_name == "number" and k.unit == UNITLESS}
     assert unitless_numbers == {"ekf.gate", "faults.dropout_probability",
-                                "faults.outlier_probability"}
+                                "faults.outlier_probability",
+                                *(f"gains.{c}.k_{b}_ratio" for c in ("absmc", "abfsmc")
+                                  for b in ("min", "max"))}
 
 
 def test_paths_are_unique_and_tables_come_before_their_keys() -> None:
@@ -157,6 +162,10 @@ def _outside(key: Key) -> list[Any]:
         return [-1e-9, -1.0]
     if rng == "[0, 1]":
         return [-1e-9, 1.000001]
+    if rng == "(0, 1]":
+        return [0.0, -1e-9, 1.000001]
+    if rng == ">= 1":
+        return [1 - 1e-9, 0.0]
     if rng == ">= 0 each":
         return [[0.0, 0.0, -1e-9], [0.1, 0.1]]
     if " | " in rng:  # one of some words
@@ -271,6 +280,8 @@ def _changed(key: Key) -> Any:
         return 2.0
     if key.rule.range == "[0, 1]":
         return 0.25
+    if key.rule.range == "(0, 1]":
+        return 0.5
     return key.default + 1.5
 
 

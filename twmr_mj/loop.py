@@ -50,6 +50,7 @@ from twmr_mj import plugins
 from twmr_mj.actuator import Actuator, Drive, traction_limit
 from twmr_mj.analytic_plant import AnalyticPlant
 from twmr_mj.angles import yaw_from_quat_wxyz
+from twmr_mj.controllers.adaptive import make_adaptive
 from twmr_mj.controllers.backstepping import Backstepping
 from twmr_mj.controllers.fuzzy import FuzzySlidingTerm
 from twmr_mj.controllers.sliding import BFSMC, BSMC, PIVelocity
@@ -218,6 +219,8 @@ def make_controllers(sc: Scenario, nominal: RobotParams) -> tuple[Command, Inner
         u1 = FuzzySlidingTerm(g["k_s_v"], g["k_sdot_v"], g["k_u_v"])
         u2 = FuzzySlidingTerm(g["k_s_w"], g["k_sdot_w"], g["k_u_w"])
         inner = BFSMC(g["beta_v"], g["beta_w"], u1.fast, u2.fast, dt, model=nominal)
+    elif sc.controller in ("absmc", "abfsmc"):  # issue 17: base gains + adaptation law
+        inner = make_adaptive(sc.controller, sc.gains, dt, nominal)
     elif sc.controller == "pi":
         inner = _Surfaceless(PIVelocity(g["kp_v"], g["ki_v"], g["kp_w"], g["ki_w"], dt,
                                         model=nominal))

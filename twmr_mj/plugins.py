@@ -1,6 +1,7 @@
 """Plug-in controllers: the protocol a user's class implements, and how it is found.
 
-A scenario's ``controller`` is one of the built-in inner loops (``bsmc``, ``bfsmc``, ``pi``),
+A scenario's ``controller`` is one of the built-in inner loops (``bsmc``, ``bfsmc``, ``pi``,
+the adaptive ``absmc``, ``abfsmc``),
 a path ``package.module:Class``, or the name of an entry point in the group
 ``twmr_mj.controllers`` that an installed package declares::
 
@@ -46,7 +47,13 @@ from importlib import metadata
 from typing import Any, Protocol, runtime_checkable
 
 ENTRY_POINT_GROUP = "twmr_mj.controllers"
-BUILTIN = ("bsmc", "bfsmc", "pi")
+BUILTIN = ("bsmc", "bfsmc", "pi", "absmc", "abfsmc")
+ADAPTIVE = ("absmc", "abfsmc")
+"""The adaptive loops (issue 17): ``compare`` runs them only when named (``--controller``)."""
+BATCH_ENGINE = ("bsmc", "bfsmc", "pi")
+"""The built-ins the lockstep batch engine has compiled copies of; the others (the adaptive
+``absmc`` / ``abfsmc``, issue 17) run on the scalar loop in ``tune`` / ``sweep`` / ``study``,
+as the plug-ins do."""
 
 
 class PluginError(ValueError):
@@ -74,6 +81,11 @@ class OuterLoop(Protocol):
 
 def is_builtin(name: str) -> bool:
     return name in BUILTIN
+
+
+def on_batch_engine(name: str) -> bool:
+    """Whether the lockstep batch engine runs this controller (else: the scalar loop)."""
+    return name in BATCH_ENGINE
 
 
 def entry_points() -> dict[str, str]:

@@ -280,9 +280,10 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
     if robot is not None and robot.physics_dt is not None:  # the scenario's own timing wins
         base = _merge(base, {"timing": {"physics_dt": robot.physics_dt}})
     controller = raw.get("controller", DEFAULTS["controller"])
-    gains_file = raw.get("gains_file", {}).get(controller)
+    tuned_as = schema.ADAPTIVE_BASE.get(controller, controller)  # absmc starts from bsmc's
+    gains_file = raw.get("gains_file", {}).get(tuned_as)
     if gains_file is not None:
-        base = _merge(base, {"gains": _load_gains_file(path.parent / gains_file, controller,
+        base = _merge(base, {"gains": _load_gains_file(path.parent / gains_file, tuned_as,
                                                            where)})
     data = _merge(base, {k: v for k, v in raw.items() if k != "gains_file"})
     loaded = from_dict(data, where)

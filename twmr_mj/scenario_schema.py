@@ -34,6 +34,7 @@ from twmr_mj.checks import (
     ANY_NUMBER,
     FREE_TABLE,
     NONNEG,
+    NUMBER,
     POSITIVE,
     PROBABILITY,
     TABLE,
@@ -41,10 +42,11 @@ from twmr_mj.checks import (
     VEC3_NONNEG,
     Rule,
     integer,
+    number,
     one_of,
 )
 
-CONTROLLERS = ("bsmc", "bfsmc", "pi")
+CONTROLLERS = ("bsmc", "bfsmc", "pi", "absmc", "abfsmc")
 ESTIMATORS = ("ekf", "measurement", "truth")
 PLANT_MODES = ("voltage", "torque")
 
@@ -118,6 +120,28 @@ def _any(path: str, default: float, unit: str, doc: str) -> Key:
     return Key(path, ANY_NUMBER, default, unit, doc)
 
 
+def _adaptive(c: str, base: str, gain: str) -> tuple[Key, ...]:
+    """[gains.absmc] / [gains.abfsmc]: the Plestan adaptation law (controllers/adaptive.py) on
+    top of the base controller's own table, whose gains are the starting point K0."""
+    return (
+        _t(f"gains.{c}", f"{base} with the adaptive switching gain of Plestan et al. 2010: "
+                         f"dK/dt = gamma K0 |s| sign(|s| - eps), K in [k_min_ratio, "
+                         f"k_max_ratio] K0; K0 and the other gains from [gains.{base}]"),
+        _nonneg(f"gains.{c}.gamma_v", 2.0, "1/m", f"relative adaptation rate of {gain}_v "
+                "(0 = fixed gain)"),
+        _nonneg(f"gains.{c}.gamma_w", 2.0, "1/rad", f"relative adaptation rate of {gain}_w"),
+        _pos(f"gains.{c}.eps_v", 0.02, "m/s", "band |s1| <= eps_v inside which the gain decays"),
+        _pos(f"gains.{c}.eps_w", 0.02, "rad/s", "band |s2| <= eps_w inside which the gain decays"),
+        Key(f"gains.{c}.k_min_ratio", _RATIO_MIN, 0.25, UNITLESS, "gain floor / K0"),
+        Key(f"gains.{c}.k_max_ratio", number(at_least=1.0), 4.0, UNITLESS, "gain ceiling / K0"),
+    )
+
+
+_RATIO_MIN = Rule("number", NUMBER, "a number in (0, 1]", lambda x: bool(0 < x <= 1), "(0, 1]")
+_ADAPTIVE = (*_adaptive("absmc", "bsmc", "k"), *_adaptive("abfsmc", "bfsmc", "k_u"))
+ADAPTIVE_BASE = {"absmc": "bsmc", "abfsmc": "bfsmc"}
+"""The adaptive controllers' base: its [gains.<base>] table (and gains file) gives K0."""
+
 SCHEMA: tuple[Key, ...] = (
     Key("name", TEXT, "unnamed", UNITLESS, "the scenario's name"),
     Key("description", TEXT, "", UNITLESS, "one line on what it shows"),
@@ -172,6 +196,7 @@ SCHEMA: tuple[Key, ...] = (
     _nonneg("gains.pi.ki_v", 100.0, "1/s^2", "integral gain, v channel"),
     _pos("gains.pi.kp_w", 20.0, "1/s", "proportional gain, w channel"),
     _nonneg("gains.pi.ki_w", 100.0, "1/s^2", "integral gain, w channel"),
+    *_ADAPTIVE,
     _t("sensors", "the pose measurement and the wheel encoders"),
     _pos("sensors.pose_rate", 100.0, "Hz", "pose measurement rate; <= 1/control_dt"),
     Key("sensors.pose_noise_std", VEC3_NONNEG, [0.002, 0.002, 0.002], "m, m, rad",

@@ -100,10 +100,11 @@ def _print_table(results: dict[str, RunResult], imp: Sequence[float],
 
 
 def _compare_controllers(extra: Sequence[str]) -> list[str]:
-    """The built-in inner loops, the installed plug-ins, then ``--controller`` extras."""
+    """The built-in inner loops, the installed plug-ins, then ``--controller`` extras (the
+    adaptive absmc / abfsmc only as extras: ``--controller absmc``)."""
     from twmr_mj import plugins
 
-    out = plugins.available()
+    out = [c for c in plugins.available() if c not in plugins.ADAPTIVE]
     return out + [c for c in extra if c not in out]
 
 

@@ -345,7 +345,8 @@ def _builtin_controller(task: RunTask) -> bool:
     from twmr_mj import plugins
     from twmr_mj.scenario import DEFAULTS
 
-    return plugins.is_builtin(str(task.scenario.get("controller", DEFAULTS["controller"])))
+    return plugins.on_batch_engine(str(task.scenario.get("controller",
+                                                         DEFAULTS["controller"])))
 
 
 def _split_map(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
