@@ -39,7 +39,7 @@ import functools
 import math
 import signal
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -66,7 +66,7 @@ from twmr_mj.scenario import Scenario
 __all__ = ["FRAME_FIELDS", "FRAME_INDEX", "INTERRUPTED", "Actuator", "InnerLoop",
            "MeasurementStream", "Pipeline", "Recorder", "RobotParams", "RunDiverged",
            "RunInterrupted", "RunResult", "TraceRecorder", "build", "finish", "make_controllers",
-           "make_inner_loop", "run", "steps", "traction_limit"]
+           "make_inner_loop", "run", "stepper", "steps", "traction_limit"]
 
 Status = Literal["completed", "stopped", "interrupted"]
 INTERRUPTED = "interrupted (Ctrl-C)"
@@ -368,6 +368,19 @@ class _Stop:
 
 def steps(p: Pipeline) -> _Stop:
     """The control loop (hot: everything is a local, the step body is written out)."""
+    try:
+        next(stepper(p))
+    except StopIteration as done:
+        stop: _Stop = done.value
+        return stop
+    raise AssertionError("stepper(p) without pause_every yields nothing")  # pragma: no cover
+
+
+def stepper(p: Pipeline, pause_every: int = 0) -> Generator[int, None, _Stop]:
+    """The control loop as a generator: ``steps`` runs it through; with ``pause_every = n``
+    it yields the step index k at every n-th control step, after the outer loop's command
+    and before the inner loop's torque (where a learning environment observes and acts,
+    ``twmr_mj.envs``), and returns the ``_Stop`` when the run ends."""
     sc, plant = p.sc, p.plant
     dof_r, dof_l = plant.wheel_dofs
     td_step, td_until, td_amp, td_omega = sc.torque_disturbance
@@ -476,6 +489,8 @@ def steps(p: Pipeline) -> _Stop:
             x_r, y_r, th_r, v_r, w_r, v_r_dot, w_r_dot = ref_rows[j]
             v_c, w_c, v_c_dot, w_c_dot, _, _, _ = command(x_r, y_r, th_r, v_r, w_r, v_r_dot,
                                                           w_r_dot, xh, yh, thh, v, w)
+            if pause_every and k % pause_every == 0:
+                yield k
             tau_r, tau_l = torque(v_c, w_c, v_c_dot, w_c_dot, v, w)
             # disturbances (eq 5.4 on both wheel joints; eq 5.5 on the chassis)
             if has_torque_dist:

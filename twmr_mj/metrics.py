@@ -174,6 +174,12 @@ class MetricsAccumulator:
         """Number of ``update`` calls since construction or ``reset``."""
         return self._n
 
+    @property
+    def running(self) -> tuple[float, float]:
+        """(IAE, effort) so far [m s, N^2 m^2 s], as ``result`` would give them now (a
+        learning environment's reward is their increase, ``twmr_mj.envs``)."""
+        return self._sum_e * self.dt, self._sum_tau2 * self.dt
+
     def update(
         self,
         t: float,
