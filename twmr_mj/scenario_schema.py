@@ -218,7 +218,7 @@ SCHEMA: tuple[Key, ...] = (
                      "scenario; its [gains.backstepping] and [gains.<controller>] apply when that "
                      "controller runs (the scenario's own [gains.*] and --set still win)"),
     *(Key(f"gains_file.{c}", GAINS_FILE, ABSENT, UNITLESS, f"the gains file for {c}")
-      for c in CONTROLLERS),
+      for c in CONTROLLERS if c not in ADAPTIVE_BASE),  # absmc uses gains_file.bsmc
     _t("disturbances", "disturbances of chapter 5"),
     _t("disturbances.torque", "eq 5.4 on both wheels: step for t < step_until, "
                               "sine_amplitude sin(sine_omega t) after"),
