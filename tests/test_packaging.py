@@ -141,6 +141,9 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path: Path) -> None:
     data = {n for n in names if n.startswith(("twmr_mj/_models/", "twmr_mj/_scenarios/"))}
     assert data == expected, "files in the wheel that are not in models/ or scenarios/"
     assert not any(n.endswith((".png", ".checkpoint.json")) for n in names)
+    # every subpackage of the source tree (a new one must be listed in pyproject's packages)
+    packages = {f.relative_to(src).as_posix() for f in (src / "twmr_mj").rglob("__init__.py")}
+    assert packages - names == set(), "subpackages missing from [tool.setuptools] packages"
 
     pip = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index",
                           "--target", str(site), str(wheel)], capture_output=True, text=True,
