@@ -3,6 +3,7 @@ on the same draws: gains used on trajectories they were not tuned for, and under
 disturbance and m, I change.
 
     python tools/eval_adaptive.py [--offsets 4] [--seed 0] [--json out.json]
+        [--adaptive-set gains.absmc.gamma_v=20 ...] [--only held-out,literal]
 
 Experiments (30 s each, the scenarios' own EKF and noise):
 
@@ -17,7 +18,10 @@ Draws: the zero offset plus ``--offsets`` Latin-hypercube offsets (|x|, |y| <= 0
 ``numpy.random.default_rng(--seed)``; the fixed and the adaptive loop run on the same draws.
 Per metric: the mean over the draws of each, and the mean paired difference adaptive - fixed
 relative to the fixed mean, with a 95 % t-interval. The final gain K/K0 of each channel
-(mean over the draws) says where the adaptation went.
+(mean over the draws) says where the adaptation went. A run that stopped (tracking error
+beyond limits.max_error) has metrics up to its stop: compare the stopped counts before the
+means. ``--adaptive-set`` changes the adaptive loops' law (``--set`` syntax); ``--only`` keeps
+the experiments whose label contains one of the words.
 """
 
 from __future__ import annotations
@@ -61,7 +65,10 @@ def main() -> None:
     ap.add_argument("--offsets", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--adaptive-set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--only", default="", help="comma-separated words of experiment labels")
     args = ap.parse_args()
+    words = [w for w in args.only.split(",") if w]
     rng = np.random.default_rng(args.seed)
     offsets = [(0.0, 0.0, 0.0)]
     if args.offsets:
@@ -71,13 +78,16 @@ def main() -> None:
     out = []
     t0 = time.perf_counter()
     for label, name, extra in EXPERIMENTS:
+        if words and not any(w in label for w in words):
+            continue
         for fixed, adaptive in PAIRS:
             res: dict[str, list] = {fixed: [], adaptive: []}
             for (dx, dy, dth), seed in zip(offsets, seeds, strict=True):
                 draw = [f"seed={seed}", f"initial_offset.x={dx}", f"initial_offset.y={dy}",
                         f"initial_offset.theta={dth}"]
                 for c in (fixed, adaptive):
-                    res[c].append(run_one(name, [*extra, *draw, f"controller={c}"]))
+                    own = args.adaptive_set if c == adaptive else []
+                    res[c].append(run_one(name, [*extra, *draw, f"controller={c}", *own]))
             row: dict = {"experiment": label, "fixed": fixed, "adaptive": adaptive,
                          "n": len(offsets),
                          "stopped": {c: sum(not ok for _, ok, _ in res[c]) for c in res},
