@@ -184,8 +184,12 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
         n_obs = 5 + 2 * lookahead
         self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
-        self._offsets = np.arange(1, lookahead + 1) * self.lookahead_dt
         self._n_periods = math.ceil(round(base.duration / base.control_dt) / self.pause_every)
+        # the lookahead points of every pause, evaluated once (t_k = k control_dt exactly)
+        t_pause = np.arange(self._n_periods + 1) * self.pause_every * base.control_dt
+        t_look = t_pause[:, None] + np.arange(1, lookahead + 1) * self.lookahead_dt
+        rows = self._ref.sample_array(t_look.ravel()) if lookahead else np.zeros((0, 7))
+        self._ahead = rows[:, :2].reshape(len(t_pause), lookahead, 2)
         self._p: loop.Pipeline | None = None
         self._gen: Any = None
         self._done = True
@@ -378,8 +382,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         obs[3] = (v + L * w) / R  # eq 3.9-3.10 inverted: the encoders' wheel speeds
         obs[4] = (v - L * w) / R
         if self.lookahead:
-            t = self._k * self.scenario.control_dt
-            rows = self._ref.sample_array(t + self._offsets)
+            rows = self._ahead[self._k // self.pause_every]
             dx, dy = rows[:, 0] - xh, rows[:, 1] - yh
             c, s = math.cos(thh), math.sin(thh)
             obs[5::2] = c * dx + s * dy
