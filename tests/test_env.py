@@ -57,12 +57,14 @@ def test_a_neutral_action_is_the_scenarios_closed_loop_bit_for_bit(mode: str) ->
     assert len(rewards) == 200
 
 
-def test_reward_sums_to_the_runs_iae_and_effort() -> None:
-    env = TrackingEnv("circle", duration=1.0, effort_weight=0.01, action_dt=0.02)
+def test_reward_sums_to_the_runs_iae_effort_and_chattering() -> None:
+    env = TrackingEnv("circle", duration=1.0, effort_weight=0.01, chatter_weight=1e-3,
+                      action_dt=0.02)
     env.reset(seed=4)
     _, rewards, info = _episode(env, rng=np.random.default_rng(0))
     m = info["metrics"]
-    assert sum(rewards) * 0.02 == pytest.approx(-(m["iae"] + 0.01 * m["effort"]), rel=1e-12)
+    want = m["iae"] + 0.01 * m["effort"] + 1e-3 * m["chattering"] * m["duration"]
+    assert sum(rewards) * 0.02 == pytest.approx(-want, rel=1e-12)
 
 
 def test_an_early_stop_is_charged_the_bound_for_the_rest_of_the_run() -> None:

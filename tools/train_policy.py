@@ -19,7 +19,8 @@ mean 0, std ``--sigma``; each generation samples ``--population`` W, scores each
 of episode returns on the training trajectories (each from 2 initial offsets, the same for
 every candidate of a generation), keeps the best ``--elite``, refits mean and std (std floor
 0.02), and keeps the best mean seen (scored on the same draws). The return is the env's reward
-(-(IAE + 1e-3 effort) / T_a), so CEM minimises the IAE with a small effort charge.
+(-(IAE + 1e-3 effort + chatter_weight TV) / T_a), so CEM minimises the IAE with a small
+effort charge (and, with ``--chatter-weight``, a charge on the torques' total variation).
 
 **Evaluation**: the held-out trajectories at their full duration, from the zero offset and
 ``--eval-offsets`` Latin-hypercube offsets (|x|, |y| <= 0.1 m, |theta| <= 0.2 rad), each with
@@ -84,9 +85,10 @@ def episode(env: TrackingEnv, act: Callable[[np.ndarray], np.ndarray], draw: Dra
 
 
 def make_env(trajectory: str, controller: str, action: str, duration: float | None,
-             gain_range: float) -> TrackingEnv:
+             gain_range: float, chatter_weight: float = 0.0) -> TrackingEnv:
     return TrackingEnv(trajectory, action=action, controller=controller, duration=duration,
-                       max_error=0.5, gain_range=gain_range, action_dt=0.01)
+                       max_error=0.5, gain_range=gain_range, action_dt=0.01,
+                       chatter_weight=chatter_weight)
 
 
 def draws(n: int, rng: np.random.Generator, scale: Sequence[float]) -> list[Draw]:
@@ -102,8 +104,8 @@ def draws(n: int, rng: np.random.Generator, scale: Sequence[float]) -> list[Draw
 
 def train(args: argparse.Namespace) -> tuple[np.ndarray, dict[str, float]]:
     rng = np.random.default_rng(args.seed)
-    envs = [make_env(t, "bfsmc", "gains", args.train_duration, args.gain_range)
-            for t in TRAIN]
+    envs = [make_env(t, "bfsmc", "gains", args.train_duration, args.gain_range,
+                     args.chatter_weight) for t in TRAIN]
     mean = np.zeros((N_GAINS, N_FEATURES))
     std = np.full_like(mean, args.sigma)
     best_w, best_score = mean.copy(), -math.inf
@@ -134,6 +136,7 @@ def train(args: argparse.Namespace) -> tuple[np.ndarray, dict[str, float]]:
               f"{zero_score:9.2f}  (runs {runs}, {time.perf_counter() - t0:5.0f} s)",
               flush=True)
     budget = {"runs": runs, "wall_s": time.perf_counter() - t0,
+              "chatter_weight": args.chatter_weight,
               "train_duration_s": args.train_duration, "generations": args.generations,
               "population": args.population}
     return best_w, budget
@@ -192,6 +195,8 @@ def main() -> None:
     ap.add_argument("--gain-range", type=float, default=4.0)
     ap.add_argument("--train-duration", type=float, default=8.0)
     ap.add_argument("--eval-offsets", type=int, default=4)
+    ap.add_argument("--chatter-weight", type=float, default=0.0,
+                    help="the env's chatter_weight in training (evaluation: the metrics)")
     args = ap.parse_args()
     if args.eval_only:
         if args.policy is None:

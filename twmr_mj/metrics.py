@@ -175,10 +175,11 @@ class MetricsAccumulator:
         return self._n
 
     @property
-    def running(self) -> tuple[float, float]:
-        """(IAE, effort) so far [m s, N^2 m^2 s], as ``result`` would give them now (a
+    def running(self) -> tuple[float, float, float]:
+        """(IAE, effort, total variation of the torques) so far [m s, N^2 m^2 s, N m]: the
+        first two as ``result`` gives them, the third is chattering times duration (a
         learning environment's reward is their increase, ``twmr_mj.envs``)."""
-        return self._sum_e * self.dt, self._sum_tau2 * self.dt
+        return self._sum_e * self.dt, self._sum_tau2 * self.dt, self._tv
 
     def update(
         self,

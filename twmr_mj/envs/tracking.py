@@ -33,12 +33,15 @@ mode           n    what the action a sets
 
 **Reward** per step (the period T_a = action_dt)::
 
-    r = -(Delta IAE + effort_weight * Delta effort) / T_a            [m]
+    r = -(Delta IAE + effort_weight * Delta effort + chatter_weight * Delta TV) / T_a   [m]
 
 with IAE = int |e| dt (the true position error, Appendix C) and effort = int (tau_R^2 +
 tau_L^2) dt [N^2 m^2 s] (``twmr_mj.metrics``): an episode's return times T_a is
 -(IAE + effort_weight * effort) of the run. ``effort_weight`` defaults to 1e-3 1/(N^2 m)
-(on the thesis's robot the effort term is then about 5 % of the IAE term). An episode that
+(on the thesis's robot the effort term is then about 5 % of the IAE term); TV is the total
+variation of the two wheel torques [N m] (the chattering index times the duration), its weight
+``chatter_weight`` [m/(N m)] 0 by default (1e-4 makes tuned BFSMC's term about 10 % of its IAE
+on the spiral). An episode that
 stops early is charged ``-limits.max_error`` for every remaining period (as if the error had
 stayed at the bound), so stopping early never pays.
 
@@ -90,6 +93,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         lookahead: the number N of reference points in the observation.
         lookahead_dt: their spacing in time [s].
         effort_weight: the weight of the effort in the reward [1/(N^2 m)].
+        chatter_weight: the weight of the torques' total variation in the reward [m/(N m)].
         torque_scale: the torque of a = 1 in ``torque`` mode [N m] (default: the traction
             limit mu N_w R of the ideal-torque plant, 2.94 N m on the thesis's robot).
         residual_scale: the torque of a = 1 in ``residual`` mode [N m].
@@ -112,7 +116,8 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
                  controller: str | None = None, duration: float | None = None,
                  overrides: Sequence[str] = (), max_error: float | None = 0.5,
                  action_dt: float = 0.01, lookahead: int = 5, lookahead_dt: float = 0.2,
-                 effort_weight: float = 1e-3, torque_scale: float | None = None,
+                 effort_weight: float = 1e-3, chatter_weight: float = 0.0,
+                 torque_scale: float | None = None,
                  residual_scale: float = 0.5, gain_range: float = 4.0,
                  random_offset: Sequence[float] | None = None, physics: str = "mujoco",
                  search: Sequence[str] = (), render_mode: str | None = None) -> None:
@@ -160,6 +165,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.lookahead = lookahead
         self.lookahead_dt = _positive("lookahead_dt", lookahead_dt)
         self.effort_weight = _positive("effort_weight", effort_weight, allow_zero=True)
+        self.chatter_weight = _positive("chatter_weight", chatter_weight, allow_zero=True)
         self.residual_scale = _positive("residual_scale", residual_scale)
         self.gain_range = _positive("gain_range", gain_range)
         if self.gain_range <= 1.0:
@@ -327,10 +333,11 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
             stop = done.value
             ended = True
         self._period += 1
-        iae, effort = p.metrics.running
-        d_iae, d_effort = iae - self._last[0], effort - self._last[1]
-        self._last = (iae, effort)
-        reward = -(d_iae + self.effort_weight * d_effort) / self.action_dt
+        now = p.metrics.running
+        d_iae, d_effort, d_tv = (a - b for a, b in zip(now, self._last, strict=True))
+        self._last = now
+        reward = -(d_iae + self.effort_weight * d_effort + self.chatter_weight * d_tv) \
+            / self.action_dt
         terminated = truncated = False
         info: dict[str, Any]
         if ended:
