@@ -174,6 +174,13 @@ class MetricsAccumulator:
         """Number of ``update`` calls since construction or ``reset``."""
         return self._n
 
+    @property
+    def running(self) -> tuple[float, float, float]:
+        """(IAE, effort, total variation of the torques) so far [m s, N^2 m^2 s, N m]: the
+        first two as ``result`` gives them, the third is chattering times duration (a
+        learning environment's reward is their increase, ``twmr_mj.envs``)."""
+        return self._sum_e * self.dt, self._sum_tau2 * self.dt, self._tv
+
     def update(
         self,
         t: float,

@@ -151,10 +151,11 @@ def _plot(results: dict[str, RunResult], plot_dir: Path, default: bool) -> None:
 
 
 def _compare_controllers(extra: Sequence[str]) -> list[str]:
-    """The built-in inner loops, the installed plug-ins, then ``--controller`` extras."""
+    """The built-in inner loops, the installed plug-ins, then ``--controller`` extras (the
+    adaptive absmc / abfsmc only as extras: ``--controller absmc``)."""
     from twmr_mj import plugins
 
-    out = plugins.available()
+    out = [c for c in plugins.available() if c not in plugins.ADAPTIVE]
     return out + [c for c in extra if c not in out]
 
 
