@@ -75,6 +75,16 @@ def test_every_scenario_one_mixed_batch_equals_scalar() -> None:
     assert worst == 0.0  # bit-identical (measured); the requirement is 1e-9
 
 
+@pytest.mark.parametrize("controller", ["bsmc", "bfsmc"])
+def test_a_chunk_of_one_run_equals_the_scalar_loop(controller: str) -> None:
+    """One simulation: its (rows, 1) metric columns are contiguous, where numpy's reduce sums
+    pairwise (1 ulp off the scalar loop's += before the fix; found by the issue-17 work)."""
+    sc = scenario.load("circle", [f'controller="{controller}"', "duration=0.5"])
+    (got,) = run_batch([sc], nsim=1)
+    want = loop.run(sc)
+    assert got.metrics == want.metrics
+
+
 def test_small_chunks_give_the_same_numbers() -> None:
     scs = _mixed(1.0)[:12]
     a = run_batch(scs, nsim=5)

@@ -10,8 +10,9 @@ The hot loop only stores each step's samples in a row of (B, n) buffers: the pos
 e (``math.hypot``), the heading difference theta_r - theta, the two wheel torques and the
 saturation flag. ``flush`` folds a block into the running sums. Every running sum is added
 row by row in step order (``np.add.reduce`` over axis 0 of a C-ordered array, with the sum so
-far as row 0, adds sequentially, as the scalar ``+=`` does), so each total equals the scalar
-accumulator's bit for bit. ``result(i)`` writes simulation i's state into a scalar
+far as row 0, adds sequentially, as the scalar ``+=`` does; with one simulation the column is
+contiguous and reduce would sum it pairwise, so ``np.add.accumulate`` does it), so each total
+equals the scalar accumulator's bit for bit. ``result(i)`` writes simulation i's state into a scalar
 ``MetricsAccumulator`` and returns *its* ``result()``: the final formulas are shared, not copied.
 """
 
@@ -76,7 +77,10 @@ class BatchedMetrics:
         w = self._w
         w[0] = self.state[name]
         w[1:rows + 1] = contrib[:rows]
-        np.add.reduce(w[:rows + 1], axis=0, out=self.state[name])
+        if w.shape[1] == 1:  # one column is contiguous: reduce would sum it pairwise
+            self.state[name][0] = np.add.accumulate(w[:rows + 1, 0])[-1]
+        else:
+            np.add.reduce(w[:rows + 1], axis=0, out=self.state[name])
 
     def flush(self, k0: int, rows: int, valid: np.ndarray) -> None:
         """Fold rows 0..rows-1 (steps k0..) in; ``valid[i]`` = rows that count for sim i."""
