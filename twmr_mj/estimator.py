@@ -231,6 +231,11 @@ class EKF:
             [self._p02, self._p12, self._p22],
         ])
 
+    def covariance_terms(self) -> tuple[float, float, float, float]:
+        """(P_xx, P_xy, P_yy, P_thth) [m^2, m^2, m^2, rad^2]: the entries a recorder's frame
+        carries, without building the 3x3 array (called every control step when recording)."""
+        return self._p00, self._p01, self._p11, self._p22
+
     @property
     def n_predict_only(self) -> int:
         """Number of predictions not followed by any measurement before the next prediction.

@@ -70,6 +70,7 @@ __all__ = ["FRAME_FIELDS", "FRAME_INDEX", "INTERRUPTED", "Actuator", "InnerLoop"
 Status = Literal["completed", "stopped", "interrupted"]
 INTERRUPTED = "interrupted (Ctrl-C)"
 """The stop reason of an interrupted run (``RunResult.status`` is ``"interrupted"``)."""
+TWO_PI = 2.0 * math.pi
 REF_BLOCK = 1000
 """Control steps per vectorised reference evaluation (bounded memory on long runs)."""
 
@@ -401,7 +402,13 @@ def steps(p: Pipeline) -> _Stop:
     z = plant.pose()
     counts_meas = 0
     isfinite = math.isfinite
-    atan2, hypot, sin = math.atan2, math.hypot, math.sin
+    atan2, hypot, sin, cos, remainder = math.atan2, math.hypot, math.sin, math.cos, \
+        math.remainder
+    wheel_r, wheel_l = plant.wheel_qpos_adr
+    covariance_terms = p.ekf.covariance_terms
+    single_sink = len(sinks) == 1 and strides[0] == frame_stride
+    write_one = sinks[0].write if sinks else _no_sink
+    surfaces: Any = p.inner  # s1 s2 u1 u2: every inner loop has them (make_controllers)
     # The reference in blocks: one vectorised evaluation per REF_BLOCK steps (t = k dt exactly)
     reference_rows = p.reference_rows
     block_start = 0
@@ -488,12 +495,24 @@ def steps(p: Pipeline) -> _Stop:
             notify(sat)
             update_metrics(t, x, y, th, x_r, y_r, th_r, tau_r, tau_l, sat)
             if frame_stride and k % frame_stride == 0:
-                frame = _frame(t, q, qp_root, th, (x_r, y_r, th_r), (xh, yh, thh), z,
-                               (tau_r, tau_l, vr, vl), inner, (v, w, v_c, w_c), plant,
-                               ekf.covariance, have_z, sat)
-                for sink, stride in zip(sinks, strides, strict=True):
-                    if k % stride == 0:
-                        sink.write(frame)
+                # one frame in FRAME_FIELDS order, written out here (a call with its ~30
+                # arguments cost more than the tuple); eq 4.4 errors in the robot frame
+                c_th, s_th = cos(th), sin(th)
+                xe_w, ye_w = x_r - x, y_r - y
+                frame = (t, x, y, th, x_r, y_r, th_r, xh, yh, thh, z[0], z[1], z[2],
+                         c_th * xe_w + s_th * ye_w, c_th * ye_w - s_th * xe_w,
+                         remainder(th_r - th, TWO_PI), hypot(xe_w, ye_w),
+                         tau_r, tau_l, vr, vl, surfaces.s1, surfaces.s2, surfaces.u1,
+                         surfaces.u2,
+                         v, w, v_c, w_c, q[qp_root + 2], q[qp_root + 3], q[qp_root + 4],
+                         q[qp_root + 5], q[qp_root + 6], q[wheel_r], q[wheel_l],
+                         *covariance_terms(), 1.0 if have_z else 0.0, 1.0 if sat else 0.0)
+                if single_sink:
+                    write_one(frame)
+                else:
+                    for sink, stride in zip(sinks, strides, strict=True):
+                        if k % stride == 0:
+                            sink.write(frame)
             if (x_r - x) ** 2 + (y_r - y) ** 2 > max_error_sq:
                 reason = (f"tracking error {hypot(x_r - x, y_r - y):.3f} m passed the bound "
                           f"limits.max_error = {max_error} m")
@@ -513,26 +532,6 @@ def steps(p: Pipeline) -> _Stop:
         reason = INTERRUPTED
         interrupted = True
     return _Stop(k, t, reason, interrupted, last_good, counts_meas, n_dropped, n_outliers)
-
-
-def _frame(t: float, q: list[float], a: int, th: float, ref: tuple[float, float, float],
-           est: tuple[float, float, float], z: tuple[float, float, float],
-           act: tuple[float, float, float, float], inner: Any,
-           vel: tuple[float, float, float, float], plant: RobotPlant,
-           pc: np.ndarray, have_z: bool, sat: bool) -> tuple[float, ...]:
-    """One frame in ``FRAME_FIELDS`` order (eq 4.4 errors in the robot frame)."""
-    x, y = q[a], q[a + 1]
-    x_r, y_r, th_r = ref
-    xe_w, ye_w = x_r - x, y_r - y
-    cos, sin = math.cos, math.sin
-    wr, wl = plant.wheel_qpos_adr
-    return (t, x, y, th, x_r, y_r, th_r, *est, *z,
-            cos(th) * xe_w + sin(th) * ye_w, -sin(th) * xe_w + cos(th) * ye_w,
-            math.remainder(th_r - th, 2 * math.pi), math.hypot(xe_w, ye_w),
-            *act, inner.s1, inner.s2, inner.u1, inner.u2, *vel,
-            q[a + 2], q[a + 3], q[a + 4], q[a + 5], q[a + 6], q[wr], q[wl],
-            float(pc[0, 0]), float(pc[0, 1]), float(pc[1, 1]), float(pc[2, 2]),
-            float(have_z), float(sat))
 
 
 # ---- finish ----------------------------------------------------------------------------------
@@ -616,6 +615,10 @@ def _second_interrupt_exits() -> Any:
     if threading.current_thread() is not threading.main_thread():
         return None
     return signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _no_sink(frame: tuple[float, ...]) -> None:
+    """Where frames would go in a run without recorders (never called: frame_stride is 0)."""
 
 
 def _pose_of(q: list[float], a: int) -> tuple[float, float, float]:
