@@ -1,33 +1,42 @@
-"""Benchmark: what recording costs. Issue 6 targets, measured in one run:
+"""Benchmark: what recording costs (issues 6 and 18), ratios measured in one run:
 
     python tools/bench_recording.py [--scenario spiral] [--repeats 3] [--long 600]
 
-1. A 30 s run three ways, interleaved, best of ``--repeats`` (noise only ever adds time):
-   plain; ``--save`` (rerun .rrd at the default 50 Hz display rate, file closed and renamed);
-   ``--record`` (MCAP at the full 1 kHz). Target: ``--save`` slows the run by at most 30 %.
-2. Peak RSS (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` in a wrapper process whose only
-   child is the ``twmr-mj`` command) of ``scenario --record`` over a 1-minute and a
-   ``--long``-second (10-minute) simulated run, and of the plain 10-minute run: memory is flat
-   when the long recording peaks where the short one does (the plain run is the floor: the loop
-   itself, numpy, MuJoCo, the pre-drawn noise).
+1. A 30 s run, every case interleaved, best of ``--repeats`` (noise only ever adds time), as
+   wall time and CPU time (``time.process_time``: every thread of the process) against a plain
+   run: ``--save`` (rerun .rrd at the default 50 Hz display rate, file closed and renamed);
+   ``--record`` (MCAP) at every control step (1 kHz) and at 100 Hz. Targets: ``--save`` at most
+   +10 %, ``--record`` at 1 kHz at most 1.5x.
+2. The candidates for the MCAP writer at 1 kHz, measured beside them: the writer of
+   ``--before`` (``mcap``'s per-message ``Writer``, loaded from that git revision), the
+   foxglove-sdk's MCAP sink fed with the same numpy-encoded messages (``Channel.log`` per
+   message, Rust underneath), and the batched writer at zstd level 3 instead of 1.
+3. Peak RSS (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` in a wrapper process whose only
+   child is the ``twmr-mj`` command), wall time and file size of a ``--long``-second
+   (10-minute) simulated run: plain, ``--save``, ``--record`` at 1 kHz and at 100 Hz.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from twmr_mj import loop, scenario  # noqa: E402
-from twmr_mj.recorders.mcap_sink import McapRecorder  # noqa: E402
+from twmr_mj.recorders import mcap_batch  # noqa: E402
+from twmr_mj.recorders.mcap_sink import McapFile, McapRecorder  # noqa: E402
 from twmr_mj.recorders.rerun_sink import DISPLAY_RATE, RerunSession  # noqa: E402
 
 WRAPPER = """
@@ -38,29 +47,89 @@ wall = time.perf_counter() - t
 print(json.dumps({"rc": rc, "wall": wall,
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}))
 """
+BEFORE = "4c1bbb7"
+"""The revision whose MCAP writer was mcap's per-message Writer (main before issue 18)."""
 
 
-def timed_runs(sc: scenario.Scenario, repeats: int, folder: Path) -> dict[str, float]:
+def legacy_mcap(rev: str) -> ModuleType | None:
+    """``twmr_mj/recorders/mcap_sink.py`` as it was at ``rev`` (None: not a git checkout)."""
+    try:
+        src = subprocess.run(["git", "-C", str(ROOT), "show",
+                              f"{rev}:twmr_mj/recorders/mcap_sink.py"],
+                             capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    spec = importlib.util.spec_from_loader("legacy_mcap_sink", loader=None)
+    assert spec is not None
+    mod = importlib.util.module_from_spec(spec)
+    exec(compile(src, f"{rev}:mcap_sink.py", "exec"), mod.__dict__)
+    return mod
+
+
+def cases(sc: scenario.Scenario, folder: Path, before: str
+          ) -> dict[str, tuple[str, Callable[[], Any], Path | None]]:
+    """label, run, output file of every case."""
+    out: dict[str, tuple[str, Callable[[], Any], Path | None]] = {}
+
     def plain() -> None:
         loop.run(sc)
 
     def save() -> None:
-        path = folder / "bench.rrd"
-        session = RerunSession(save=path, force=True)
+        session = RerunSession(save=folder / "save.rrd", force=True)
         loop.run(sc, recorders=[session.recorder()])
         session.close()
 
-    def record() -> None:
-        loop.run(sc, recorders=[McapRecorder(folder / "bench.mcap", force=True)])
+    def record(rate: float | None, name: str) -> Callable[[], None]:
+        def run() -> None:
+            loop.run(sc, recorders=[McapRecorder(folder / name, rate=rate, force=True)])
+        return run
 
-    cases = {"plain": plain, "save": save, "record": record}
-    best = dict.fromkeys(cases, float("inf"))
-    plain()  # warm up: compiled model cache, fuzzy tables, imports
+    out["plain"] = ("plain run", plain, None)
+    out["save"] = (f"--save (rerun, {DISPLAY_RATE:g} Hz)", save, folder / "save.rrd")
+    out["record"] = ("--record (MCAP, 1 kHz)", record(None, "r1k.mcap"), folder / "r1k.mcap")
+    out["record100"] = ("--record --record-rate 100", record(100.0, "r100.mcap"),
+                        folder / "r100.mcap")
+
+    legacy = legacy_mcap(before)
+    if legacy is not None:
+        def old() -> None:
+            loop.run(sc, recorders=[legacy.McapRecorder(folder / "old.mcap", force=True)])
+        out["legacy"] = (f"  {before}: mcap's Writer, per message", old, folder / "old.mcap")
+
+    try:
+        from twmr_mj.recorders.foxglove_live import FoxgloveRecorder, foxglove_sdk_mcap
+    except ImportError:
+        pass
+    else:
+        def sdk() -> None:
+            path = folder / "sdk.mcap"
+            path.unlink(missing_ok=True)
+            context, writer = foxglove_sdk_mcap(path)
+            loop.run(sc, recorders=[FoxgloveRecorder(context, rate=None,
+                                                     on_send=writer.flush)])
+            writer.close()
+        out["sdk"] = ("  foxglove-sdk MCAP sink, per message", sdk, folder / "sdk.mcap")
+
+    def level3() -> None:
+        f = McapFile(folder / "l3.mcap", force=True)
+        writer = f.writer
+        writer._zstd = mcap_batch.zstandard.ZstdCompressor(level=3)
+        loop.run(sc, recorders=[f.recorder()])
+        f.close()
+    out["level3"] = ("  batched, zstd level 3 (not 1)", level3, folder / "l3.mcap")
+    return out
+
+
+def timed(runs: dict[str, tuple[str, Callable[[], Any], Path | None]], repeats: int
+          ) -> dict[str, tuple[float, float]]:
+    best = {k: (float("inf"), float("inf")) for k in runs}
+    runs["plain"][1]()  # warm up: compiled model cache, fuzzy tables, imports
     for _ in range(repeats):
-        for name, fn in cases.items():
-            t = time.perf_counter()
+        for key, (_, fn, _) in runs.items():
+            w, c = time.perf_counter(), time.process_time()
             fn()
-            best[name] = min(best[name], time.perf_counter() - t)
+            w, c = time.perf_counter() - w, time.process_time() - c
+            best[key] = (min(best[key][0], w), min(best[key][1], c))
     return best
 
 
@@ -80,46 +149,53 @@ def main() -> None:
     ap.add_argument("--scenario", default="spiral")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--long", type=float, default=600.0, help="simulated seconds (default 600)")
+    ap.add_argument("--before", default=BEFORE, help="git revision of the old MCAP writer")
     ap.add_argument("--skip-rss", action="store_true")
     args = ap.parse_args()
 
     sc = scenario.load(args.scenario, ["duration=30"])
     with tempfile.TemporaryDirectory(prefix="twmr-bench-") as tmp:
         folder = Path(tmp)
-        best = timed_runs(sc, args.repeats, folder)
-        rrd_mb = (folder / "bench.rrd").stat().st_size / 1e6
-        mcap_mb = (folder / "bench.mcap").stat().st_size / 1e6
+        runs = cases(sc, folder, args.before)
+        best = timed(runs, args.repeats)
         n = round(sc.duration / sc.control_dt)
         print(f"{sc.name} {sc.controller} + {sc.estimator}, {sc.duration:g} s simulated at "
-              f"{1 / sc.control_dt:g} Hz ({n} steps), best of {args.repeats}")
-        print(f"{'plain run':<36} {best['plain']:7.3f} s")
-        for key, label, size in (("save", f"--save (rerun, {DISPLAY_RATE:g} Hz)", rrd_mb),
-                                 ("record", "--record (MCAP, every step)", mcap_mb)):
-            ratio = best[key] / best["plain"]
-            extra = (best[key] - best["plain"]) / n * 1e6
-            print(f"{label:<36} {best[key]:7.3f} s  x{ratio:.2f}  (+{extra:.1f} us/step, "
-                  f"file {size:.1f} MB)")
-        slow = best["save"] / best["plain"] - 1.0
-        verdict = "met" if slow <= 0.30 else "NOT met"
-        print(f"target --save <= +30 %: {100 * slow:+.1f} % ({verdict})")
+              f"{1 / sc.control_dt:g} Hz ({n} steps), best of {args.repeats}; ratios to the "
+              "plain run")
+        print(f"{'case':<40} {'wall':>7} {'ratio':>6} {'CPU':>7} {'ratio':>6} "
+              f"{'us/step':>8} {'file':>8}")
+        w0, c0 = best["plain"]
+        for key, (label, _, path) in runs.items():
+            w, c = best[key]
+            size = f"{path.stat().st_size / 1e6:.1f} MB" if path is not None else ""
+            print(f"{label:<40} {w:6.3f}s {w / w0:5.2f}x {c:6.3f}s {c / c0:5.2f}x "
+                  f"{(w - w0) / n * 1e6:+8.1f} {size:>8}")
+            if key == "record100":
+                print("candidates for the writer (1 kHz):")
+        slow = best["save"][0] / w0 - 1.0
+        print(f"target --save <= +10 %: {100 * slow:+.1f} % "
+              f"({'met' if slow <= 0.10 else 'NOT met'})")
+        ratio = best["record"][0] / w0
+        print(f"target --record (1 kHz) <= 1.5x: x{ratio:.2f} "
+              f"({'met' if ratio <= 1.5 else 'NOT met'})")
 
         if args.skip_rss:
             return
-        base = ["scenario", args.scenario, "--json"]
-        short = peak_rss([*base, "--duration", "60", "--record", "short.mcap"], folder)
-        long = peak_rss([*base, "--duration", f"{args.long:g}", "--record", "long.mcap"], folder)
-        plain_short = peak_rss([*base, "--duration", "60"], folder)
-        plain = peak_rss([*base, "--duration", f"{args.long:g}"], folder)
-        size = (folder / "long.mcap").stat().st_size / 1e6
-        rows = (("plain", "60", plain_short, ""), ("--record", "60", short, ""),
-                ("plain", f"{args.long:g}", plain, ""),
-                ("--record", f"{args.long:g}", long, f", file {size:.0f} MB"))
-        for what, dur, doc, note in rows:
-            print(f"peak RSS, {what:<8} {dur:>4} s simulated  {doc['peak_rss_mb']:7.1f} MB "
-                  f"({doc['wall']:.1f} s wall{note})")
-        print(f"the recorder adds {short['peak_rss_mb'] - plain_short['peak_rss_mb']:+.1f} MB "
-              f"to a 1-minute run and {long['peak_rss_mb'] - plain['peak_rss_mb']:+.1f} MB to a "
-              f"{args.long / 60:g}-minute one (flat: the same, whatever the length)")
+        dur = f"{args.long:g}"
+        base = ["scenario", args.scenario, "--json", "--duration", dur]
+        long_cases = (("plain", [], None), ("--save", ["--save", "l.rrd"], "l.rrd"),
+                      ("--record 1 kHz", ["--record", "l1k.mcap"], "l1k.mcap"),
+                      ("--record 100 Hz", ["--record", "l100.mcap", "--record-rate", "100"],
+                       "l100.mcap"))
+        print(f"\n{dur} s simulated, each a fresh `twmr-mj scenario` process:")
+        print(f"{'case':<18} {'peak RSS':>9} {'wall':>8} {'ratio':>6} {'file':>9}")
+        plain_wall = None
+        for label, extra, name in long_cases:
+            doc = peak_rss([*base, *extra], folder)
+            plain_wall = plain_wall or doc["wall"]
+            size = f"{(folder / name).stat().st_size / 1e6:.0f} MB" if name else ""
+            print(f"{label:<18} {doc['peak_rss_mb']:7.1f}MB {doc['wall']:7.1f}s "
+                  f"{doc['wall'] / plain_wall:5.2f}x {size:>9}")
 
 
 if __name__ == "__main__":

@@ -1,21 +1,22 @@
 """An MCAP writer that takes its messages a batch (one chunk) at a time, built with numpy.
 
 ``mcap``'s own ``Writer`` builds every message record in Python (~6 us a message: four or five
-messages a control step cost more than the physics). Here a batch of messages, already
-encoded (``protobuf_columns``), becomes one chunk in a few numpy operations: the 31-byte Message
-record headers as a packed structured array beside the padded message bytes, ``data[mask]``
-for the records back to back, a cumulative sum for their offsets (the message indexes), zstd
-for the chunk. Everything else (header, schemas, channels, metadata, the summary with its
-indexes and statistics, the footer) is written with ``mcap``'s record classes, so the file is
-what ``mcap``'s writer writes: chunked, indexed, every CRC set (chunk, data section, summary).
+messages a control step cost more than the physics). Here a batch of rows becomes one chunk in
+a few dozen numpy operations: each row's Message records, messages included, are one
+``protobuf_columns.Layout`` (``Rows``), encoded for all rows at once; their lengths give the
+offsets of the message indexes by a cumulative sum; zstd compresses the chunk. Everything
+else (header, schemas, channels, metadata, the summary with its indexes and statistics, the
+footer) is written with ``mcap``'s record classes, so the file is what ``mcap``'s writer
+writes: chunked, indexed, every CRC set (chunk, data section, summary).
 
 Schemas and channels go in the data section before any chunk (MCAP allows either place), so a
 chunk holds messages only and every flush is self-contained: a reader that stops at a torn
 chunk has every earlier chunk whole.
 
-Record layouts: https://mcap.dev/spec (Message opcode 0x05: channel_id u16, sequence u32,
-log_time u64, publish_time u64, data; Chunk 0x06; MessageIndex 0x07: channel_id u16, then
-(log_time u64, offset u64) pairs behind a u32 byte length).
+Record layouts (the MCAP specification): Message, opcode 0x05: channel_id u16, sequence u32,
+log_time u64, publish_time u64, data; Chunk 0x06; Message Index 0x07: channel_id u16, then
+(log_time u64, offset u64) pairs behind a u32 byte length. A Message record is itself a
+``Layout`` (``message_record``) around the message's, so a row of records is encoded in one go.
 """
 
 from __future__ import annotations
@@ -23,9 +24,9 @@ from __future__ import annotations
 import struct
 import zlib
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 import zstandard
@@ -47,27 +48,51 @@ from mcap.records import (
 )
 from numpy.typing import NDArray
 
-from twmr_mj.recorders.protobuf_columns import Encoded
+from twmr_mj.recorders.protobuf_columns import Layout
 
 MAGIC = b"\x89MCAP0\r\n"
 ZSTD_LEVEL = 1
 """zstd level of the chunks: level 1 compresses this data within a few per cent of the
 default 3 at about half the time (``tools/bench_recording.py`` measures the writer)."""
 
-_HEADER = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
-                    ("log_time", "<u8"), ("publish_time", "<u8")])
-"""A Message record up to its data: opcode, record length (22 + data), channel, sequence, log
-and publish time (31 bytes, packed)."""
-_MESSAGE_FIXED = 22
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+"""A Message record's bytes before its data: channel u16, sequence u32, log and publish time."""
+LOG_TIME = "log_time"
+"""The column of a batch's log (and publish) times [ns]."""
+
+
+def message_record(channel: int, message: Layout) -> Layout:
+    """An MCAP Message record (opcode, u64 length, channel, sequence 0, log and publish time
+    from column ``log_time``) around a message of layout ``message``."""
+    body = (Layout().const(struct.pack("<HI", channel, 0)).u64(LOG_TIME).u64(LOG_TIME)
+            .inline(message))
+    return Layout().const(bytes([Opcode.MESSAGE])).sized(body, width=8)
 
 
 @dataclass(frozen=True)
 class Stream:
-    """One channel's messages in a batch: one per row where ``present`` (None: every row)."""
+    """One channel of a batch: its id, its messages' layout, and the column telling the rows
+    it has a message on (None: every row)."""
 
     channel: int
-    messages: Encoded
-    present: NDArray[np.bool_] | None = None
+    message: Layout
+    present: str | None = None
+
+
+class Rows:
+    """The Message records of one row of a batch, for every stream in order (compiled once).
+
+    Args:
+        streams: the channels of a row, in the order their records are written.
+    """
+
+    def __init__(self, streams: Sequence[Stream]) -> None:
+        self.streams = tuple(streams)
+        self.records = [message_record(s.channel, s.message) for s in self.streams]
+        self.layout = Layout()
+        for s, rec in zip(self.streams, self.records, strict=True):
+            self.layout.inline(rec) if s.present is None else self.layout.optional(rec,
+                                                                                    s.present)
 
 
 class BatchWriter:
@@ -139,43 +164,43 @@ class BatchWriter:
 
     def add_message(self, channel: int, log_time: int, data: bytes) -> None:
         """One message, as a chunk of its own (for the rare ones: the scene)."""
-        raw = np.frombuffer(data, dtype=np.uint8)[None, :]
-        self.write_batch(np.array([log_time], dtype=np.int64),
-                         [Stream(channel, Encoded(raw.copy(), np.ones_like(raw, dtype=bool)))])
+        self._chunk(struct.pack("<BQHIQQ", Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel,
+                                0, log_time, log_time) + data,
+                    {channel: np.array([[log_time, 0]], dtype="<u8")}, log_time, log_time)
 
-    def write_batch(self, log_times: NDArray[np.int64], streams: Sequence[Stream]) -> int:
-        """One chunk: per row, each stream's message (where present), in ``streams`` order.
+    def write_batch(self, rows: Rows, columns: Mapping[str, NDArray[Any]], n: int) -> int:
+        """One chunk of ``n`` rows: per row, each stream's message (where present).
 
-        ``log_times`` [ns] is the time of each row, non-decreasing (log and publish time).
-        Returns the number of messages written.
+        ``columns`` holds every column the streams' layouts name and ``log_time`` [ns], the
+        time of each row (non-decreasing; the log and publish time). Returns the number of
+        messages written.
         """
-        n = len(log_times)
         if n == 0:
             return 0
-        t = np.asarray(log_times, dtype=np.uint64)
-        parts: list[NDArray[np.uint8]] = []
-        masks: list[NDArray[np.bool_]] = []
-        sizes = np.zeros((n, len(streams)), dtype=np.int64)
-        for j, s in enumerate(streams):
-            lengths = s.messages.lengths
-            head = np.zeros(n, dtype=_HEADER)
-            head["op"] = Opcode.MESSAGE
-            head["length"] = _MESSAGE_FIXED + lengths
-            head["channel"] = s.channel
-            head["log_time"] = t
-            head["publish_time"] = t
-            mask = np.ones((n, _HEADER.itemsize), dtype=bool)
-            body = s.messages.mask
+        enc = rows.layout.encode(columns, n)
+        records = enc.packed()
+        t = np.asarray(columns[LOG_TIME], dtype=np.int64)
+        sizes = np.empty((n, len(rows.streams)), dtype=np.int64)
+        for j, (s, rec) in enumerate(zip(rows.streams, rows.records, strict=True)):
+            sizes[:, j] = rec.length(enc.varint_lengths)
             if s.present is not None:
-                mask &= s.present[:, None]
-                body = body & s.present[:, None]
-            parts += [head.view(np.uint8).reshape(n, _HEADER.itemsize), s.messages.data]
-            masks += [mask, body]
-            sizes[:, j] = mask[:, 0] * (_HEADER.itemsize + lengths)
-        records = np.concatenate(parts, axis=1)[np.concatenate(masks, axis=1)].tobytes()
-        offsets = (np.cumsum(sizes.ravel()) - sizes.ravel()).reshape(sizes.shape)
+                sizes[:, j] *= np.asarray(columns[s.present], dtype=bool)
+        flat = sizes.ravel()
+        offsets = (np.cumsum(flat) - flat).reshape(sizes.shape)
+        indexes: dict[int, NDArray[np.uint64]] = {}
+        for j, s in enumerate(rows.streams):
+            keep = slice(None) if s.present is None else np.asarray(columns[s.present],
+                                                                    dtype=bool)
+            pairs = np.column_stack([t[keep], offsets[keep, j]]).astype("<u8")
+            if len(pairs):
+                indexes[s.channel] = pairs
+        return self._chunk(records, indexes, int(t[0]), int(t[-1]))
+
+    def _chunk(self, records: bytes, indexes: Mapping[int, NDArray[np.uint64]], start: int,
+               end: int) -> int:
+        """A Chunk record of ``records`` and its Message Index records ((log time, offset)
+        pairs per channel); returns the number of messages."""
         compressed = self._zstd.compress(records)
-        start, end = int(t[0]), int(t[-1])
         chunk = self._record(Chunk(message_start_time=start, message_end_time=end,
                                    uncompressed_size=len(records),
                                    uncompressed_crc=zlib.crc32(records), compression="zstd",
@@ -185,19 +210,12 @@ class BatchWriter:
         index_offsets: dict[int, int] = {}
         index = bytearray()
         count = 0
-        for j, s in enumerate(streams):
-            rows = slice(None) if s.present is None else np.flatnonzero(s.present)
-            pairs = np.empty((len(t[rows]), 2), dtype="<u8")
-            pairs[:, 0] = t[rows]
-            pairs[:, 1] = offsets[rows, j]
+        for channel, pairs in indexes.items():
             m = pairs.shape[0]
-            if m == 0:
-                continue
-            index_offsets[s.channel] = index_at + len(index)
-            index += struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, s.channel,
-                                 16 * m)
+            index_offsets[channel] = index_at + len(index)
+            index += struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, channel, 16 * m)
             index += pairs.tobytes()
-            self._counts[s.channel] += m
+            self._counts[channel] += m
             count += m
         self._write(bytes(index))
         self._chunk_indexes.append(ChunkIndex(

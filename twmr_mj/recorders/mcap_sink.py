@@ -20,6 +20,7 @@ nothing else that grows with the run.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -29,7 +30,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 
 from twmr_mj.frames import FRAME_FIELDS
-from twmr_mj.recorders.mcap_batch import BatchWriter, Stream
+from twmr_mj.recorders.mcap_batch import BatchWriter, Rows, Stream
 from twmr_mj.recorders.paths import check_output, commit, partial_path
 from twmr_mj.recorders.topics import (
     CHANNELS,
@@ -37,12 +38,14 @@ from twmr_mj.recorders.topics import (
     FRAME_FIELD_BASE,
     FRAME_SCHEMA,
     PER_FRAME,
-    FrameEncoder,
+    PRESENT,
     decode_frame,
     encode_frames,
+    frame_columns,
     frame_id,
     frame_message_class,
     frame_schema_data,
+    message_layouts,
     scene_update,
     schemas,
     topic,
@@ -62,6 +65,9 @@ FLUSH_EVERY = 0.5
 chunk being written)."""
 FLUSH_WALL = 1.0
 """Seconds of wall time between flushes at the latest (for runs slower than real time)."""
+CHECK_EVERY = 16
+"""Frames between looks at the flush clocks (a flush comes at most this many frames late:
+16 ms of simulation at 1 kHz)."""
 RUN_METADATA = "twmr_mj.run"
 RESULT_METADATA = "twmr_mj.result"
 LIBRARY = "twmr-mj"
@@ -179,18 +185,25 @@ class McapRecorder:
         w.add_message(self._ch["scene"], 0, scene_update(scenario, plant, p).SerializeToString())
         self.messages += 1
         f.flush()  # schemas, channels and the scene are on disk before the first step
-        self._encoder = FrameEncoder(p)
+        layouts = message_layouts(p)
+        self._batch = Rows([Stream(self._ch[k], layouts[k], PRESENT.get(k)) for k in PER_FRAME])
         self._rows = []
         self._next_flush = f.flush_every
         self._wall = time.perf_counter()
+        self._check_at = 1
 
     def write(self, frame: tuple[float, ...]) -> None:
-        self._rows.append(frame)
-        if frame[0] >= self._next_flush or time.perf_counter() - self._wall > FLUSH_WALL:
-            self._drain()
-            self.file.flush()
-            self._next_flush = frame[0] + self.file.flush_every
-            self._wall = time.perf_counter()
+        rows = self._rows
+        rows.append(frame)
+        if len(rows) >= self._check_at:  # the clocks every CHECK_EVERY frames, not each one
+            if frame[0] >= self._next_flush or time.perf_counter() - self._wall > FLUSH_WALL:
+                self._drain()
+                self.file.flush()
+                self._next_flush = frame[0] + self.file.flush_every
+                self._wall = time.perf_counter()
+                self._check_at = CHECK_EVERY
+            else:
+                self._check_at = len(rows) + CHECK_EVERY
 
     def close(self, result: RunResult | None) -> None:
         try:
@@ -212,8 +225,8 @@ class McapRecorder:
         if not rows:
             return
         self._rows = []
-        a = np.asarray(rows, dtype=float)
-        ns, messages = self._encoder.encode(a)
-        streams = [Stream(self._ch[key], *messages[key]) for key in PER_FRAME]
-        self.messages += self.file.writer.write_batch(ns, streams)
-        self.frames += a.shape[0]
+        n = len(rows)
+        a = np.fromiter(itertools.chain.from_iterable(rows), dtype=np.float64,
+                        count=n * len(FRAME_FIELDS)).reshape(n, len(FRAME_FIELDS))
+        self.messages += self.file.writer.write_batch(self._batch, frame_columns(a), n)
+        self.frames += n

@@ -151,46 +151,40 @@ def decode_frame(data: bytes) -> tuple[float, ...]:
 # ---- a batch of frames as messages -----------------------------------------------------------
 
 
-class FrameEncoder:
-    """Frames of one run -> the messages of its per-frame channels (``PER_FRAME``).
+def message_layouts(prefix: str = "") -> dict[str, pbc.Layout]:
+    """The layout of each per-frame channel's message (``PER_FRAME``) for a run, over the
+    columns of ``frame_columns``."""
+    return {
+        "tf": pbc.frame_transform("world", frame_id(prefix, "chassis"), ("x", "y", "z"),
+                                  ("qx", "qy", "qz", "qw")),
+        "ref": pbc.pose_in_frame("world", ("x_r", "y_r", None), (None, None, "qz_r", "qw_r")),
+        "est": pbc.pose_in_frame("world", ("x_hat", "y_hat", None),
+                                 (None, None, "qz_hat", "qw_hat")),
+        "meas": pbc.pose_in_frame("world", ("z_x", "z_y", None), (None, None, "qz_z", "qw_z")),
+        "frame": pbc.Layout().doubles(FRAME_FIELD_BASE, "frames", _NF),
+    }
 
-    Args:
-        prefix: the run's prefix (frame ids ``chassis`` or ``bsmc/chassis``).
-    """
 
-    def __init__(self, prefix: str = "") -> None:
-        self.prefix = prefix
-        self._tf = pbc.frame_transform("world", frame_id(prefix, "chassis"), ("x", "y", "z"),
-                                       ("qx", "qy", "qz", "qw"))
-        self._ref = pbc.pose_in_frame("world", ("x_r", "y_r", "zero"),
-                                      ("zero", "zero", "qz_r", "qw_r"))
-        self._est = pbc.pose_in_frame("world", ("x_hat", "y_hat", "zero"),
-                                      ("zero", "zero", "qz_hat", "qw_hat"))
-        self._meas = pbc.pose_in_frame("world", ("z_x", "z_y", "zero"),
-                                       ("zero", "zero", "qz_z", "qw_z"))
+PRESENT = {"meas": "new_measurement"}
+"""The channels that have a message only on some rows, and the column saying which."""
 
-    def encode(self, rows: NDArray[np.float64]
-               ) -> tuple[NDArray[np.int64], dict[str, tuple[pbc.Encoded, Any]]]:
-        """(log times [ns], {channel key: (messages, rows present or None)}) for an
-        (n, len(FRAME_FIELDS)) array of frames."""
-        a = np.asarray(rows, dtype=float)
-        n = a.shape[0]
-        cols_t = np.ascontiguousarray(a.T)
-        cols: dict[str, NDArray[Any]] = {name: cols_t[i] for name, i in _I.items()}
-        ns = np.rint(cols["t"] * 1e9).astype(np.int64)
-        cols["sec"], cols["nsec"] = np.divmod(ns, 1_000_000_000)
-        cols["zero"] = np.zeros(n)
-        for key, field in (("r", "theta_r"), ("hat", "theta_hat"), ("z", "z_theta")):
-            half = 0.5 * cols[field]
-            cols[f"qz_{key}"], cols[f"qw_{key}"] = np.sin(half), np.cos(half)
-        cache: pbc.Cache = {}
-        frames = encode_frames(a)
-        out = {"tf": (self._tf.encode(cols, n, cache), None),
-               "ref": (self._ref.encode(cols, n, cache), None),
-               "est": (self._est.encode(cols, n, cache), None),
-               "meas": (self._meas.encode(cols, n, cache), cols["new_measurement"] != 0.0),
-               "frame": (pbc.Encoded(frames, np.ones(frames.shape, dtype=bool)), None)}
-        return ns, out
+
+def frame_columns(rows: NDArray[np.float64]) -> dict[str, NDArray[Any]]:
+    """The columns ``message_layouts`` reads, for an (n, len(FRAME_FIELDS)) array of frames:
+    every frame field by name, ``frames`` (the whole array), ``log_time`` [ns], the timestamp's
+    ``sec`` / ``nsec``, and the headings as quaternions (``qz_r``, ``qw_r``, ...)."""
+    a = np.ascontiguousarray(rows, dtype=float)
+    cols_t = np.ascontiguousarray(a.T)
+    cols: dict[str, NDArray[Any]] = {name: cols_t[i] for name, i in _I.items()}
+    cols["frames"] = a
+    ns = np.rint(cols["t"] * 1e9).astype(np.int64)
+    cols["log_time"] = ns
+    cols["sec"], cols["nsec"] = np.divmod(ns, 1_000_000_000)
+    for key, name in (("r", "theta_r"), ("hat", "theta_hat"), ("z", "z_theta")):
+        half = 0.5 * cols[name]
+        cols[f"qz_{key}"], cols[f"qw_{key}"] = np.sin(half), np.cos(half)
+    cols["new_measurement"] = cols["new_measurement"] != 0.0
+    return cols
 
 
 # ---- the scene -------------------------------------------------------------------------------
