@@ -14,6 +14,7 @@ from twmr_mj.scenario import Scenario
 
 if TYPE_CHECKING:
     from twmr_mj.loop import Recorder
+    from twmr_mj.recorders.foxglove_live import FoxgloveServer
     from twmr_mj.recorders.mcap_sink import McapFile
     from twmr_mj.recorders.rerun_sink import RerunSession
 
@@ -25,8 +26,8 @@ def add_recording_options(p: argparse.ArgumentParser, replay: bool = False) -> N
     g.add_argument("--serve", action="store_true",
                    help="serve headless: gRPC server + web viewer on 127.0.0.1 (URL printed)")
     g.add_argument("--serve-wait", type=float, metavar="SECONDS",
-                   help="with --serve: keep serving this long after the run (default: until "
-                        "Ctrl-C; 0: exit at once)")
+                   help="with --serve / --foxglove: keep serving this long after the run "
+                        "(default: until Ctrl-C; 0: exit at once)")
     g.add_argument("--web-port", type=int, default=9090,
                    help="with --serve: web viewer port (default 9090; 0: any free port)")
     g.add_argument("--grpc-port", type=int, default=9876,
@@ -39,8 +40,13 @@ def add_recording_options(p: argparse.ArgumentParser, replay: bool = False) -> N
                        help="write every control step to FILE.mcap (Foxglove schemas, protobuf)")
         g.add_argument("--record-rate", type=float, metavar="HZ",
                        help="MCAP frames per second of simulation (default: every control step)")
+        g.add_argument("--foxglove", action="store_true",
+                       help="serve live to the Foxglove app: a WebSocket on 127.0.0.1 (URL "
+                            "printed) with the MCAP file's topics at the display rate")
+        g.add_argument("--foxglove-port", type=int, default=8765,
+                       help="with --foxglove: WebSocket port (default 8765; 0: any free port)")
     g.add_argument("--display-rate", type=float, metavar="HZ",
-                   help="rerun frames per second of simulation (default 50)")
+                   help="rerun and live Foxglove frames per second of simulation (default 50)")
     g.add_argument("--force", action="store_true",
                    help="replace existing output files (in one step, once complete)")
 
@@ -53,8 +59,8 @@ def positive_rate(value: float | None, flag: str) -> float | None:
 
 def check_serve_flags(args: argparse.Namespace) -> None:
     if args.serve_wait is not None:
-        if not args.serve:
-            raise UsageError("--serve-wait needs --serve")
+        if not (args.serve or getattr(args, "foxglove", False)):
+            raise UsageError("--serve-wait needs --serve or --foxglove")
         if not (math.isfinite(args.serve_wait) and args.serve_wait >= 0):
             raise UsageError(f"--serve-wait {args.serve_wait:g}: expected seconds >= 0")
 
@@ -72,6 +78,7 @@ class Outputs:
         self.display_rate = display_rate
         self.rerun: RerunSession | None = None
         self.mcap: McapFile | None = None
+        self.foxglove: FoxgloveServer | None = None
 
     @classmethod
     def open(cls, args: argparse.Namespace, scenarios: Sequence[Scenario],
@@ -79,7 +86,7 @@ class Outputs:
         check_serve_flags(args)
         self = cls(args, positive_rate(args.display_rate, "--display-rate"))
         positive_rate(args.record_rate, "--record-rate")
-        if not (args.view or args.serve or args.save or args.record):
+        if not (args.view or args.serve or args.save or args.record or args.foxglove):
             return self
         from twmr_mj.recorders.paths import OutputPathError
 
@@ -107,6 +114,18 @@ class Outputs:
         if self.rerun is not None and self.rerun.web_url:
             print(f"twmr-mj: serving the web viewer at {self.rerun.web_url}", file=sys.stderr,
                   flush=True)
+        if args.foxglove:
+            from twmr_mj.recorders.foxglove_live import FoxgloveServeError, FoxgloveServer
+
+            try:
+                self.foxglove = FoxgloveServer(port=args.foxglove_port)
+            except FoxgloveServeError as exc:
+                if self.rerun is not None:
+                    self.rerun.shutdown()
+                raise UsageError(str(exc)) from None
+            print(f"twmr-mj: serving Foxglove at {self.foxglove.url} (port "
+                  f"{self.foxglove.port}; in the Foxglove app: Open connection, Foxglove "
+                  f"WebSocket, or {self.foxglove.app_url})", file=sys.stderr, flush=True)
         return self
 
     def recorders(self, prefix: str) -> list[Recorder]:
@@ -116,6 +135,9 @@ class Outputs:
                        else self.rerun.recorder(prefix, rate=self.display_rate))
         if self.mcap is not None:
             out.append(self.mcap.recorder(prefix, rate=self.args.record_rate))
+        if self.foxglove is not None:
+            out.append(self.foxglove.recorder(prefix) if self.display_rate is None
+                       else self.foxglove.recorder(prefix, rate=self.display_rate))
         return out
 
     def log_markdown(self, path: str, text: str) -> None:
@@ -130,13 +152,18 @@ class Outputs:
                     print(f"wrote {path}", file=sys.stderr)
 
     def linger(self) -> None:
-        if self.rerun is None:
-            return
-        if self.args.serve:
+        """After the runs: keep ``--serve`` / ``--foxglove`` up for ``--serve-wait`` seconds
+        (default: until Ctrl-C), then stop the servers."""
+        serving = [s for s in (self.rerun if self.args.serve else None, self.foxglove)
+                   if s is not None]
+        if serving:
             if self.args.serve_wait is None:
                 print("twmr-mj: serving until Ctrl-C", file=sys.stderr, flush=True)
-            self.rerun.serve_for(self.args.serve_wait)
-        self.rerun.shutdown()
+            serving[0].serve_for(self.args.serve_wait)  # the servers run on their own
+        if self.rerun is not None:
+            self.rerun.shutdown()
+        if self.foxglove is not None:
+            self.foxglove.shutdown()
 
     def __enter__(self) -> Outputs:
         return self
@@ -149,3 +176,5 @@ class Outputs:
                 sink.close(complete=False)
         if self.rerun is not None:
             self.rerun.shutdown()
+        if self.foxglove is not None:
+            self.foxglove.shutdown()

@@ -7,8 +7,9 @@ advertises the same channels as the MCAP file (``topics.CHANNELS``, protobuf wit
 FileDescriptorSets) and sends the same messages, encoded by the same layouts
 (``topics.message_layouts``), at the display rate (50 Hz by default: a viewer needs no more,
 and every subscribed client gets every message). The scene (robot geoms, reference path) is
-sent at the start and again to every client that subscribes to ``/scene`` later, so a Foxglove
-app opened mid-run still draws the robot. Messages sent while no client is subscribed are
+sent at the start, again to every client that subscribes to ``/scene`` later and every second
+(a SceneUpdate replaces the entities of the same id), so a Foxglove app opened mid-run or
+after the run still draws the robot. Messages sent while no client is subscribed are
 dropped by the server (it keeps no history: connect before the run, or replay the MCAP).
 
 Sending: frames are kept as rows and sent every ``SEND_EVERY`` seconds of wall time, each
@@ -57,6 +58,10 @@ if TYPE_CHECKING:
 HOST = "127.0.0.1"
 SEND_EVERY = 0.1
 """Seconds of wall time between sends (what a live view lags by)."""
+RESEND_AFTER = 0.1
+"""Seconds after a client subscribes to ``/scene`` that the scene is sent to it again."""
+SCENE_EVERY = 1.0
+"""Seconds of wall time between repeats of every run's scene (for clients that come late)."""
 LIVE_RATE = 50.0
 """Frames per second of simulation time sent live (the rerun display rate)."""
 
@@ -66,19 +71,39 @@ class FoxgloveServeError(RuntimeError):
 
 
 class _Listener(ServerListener):
-    """Re-sends a scene to a client that subscribes to a ``/scene`` channel."""
+    """Counts subscriptions and re-sends the scenes: to a client that subscribes to a
+    ``/scene`` channel (a moment later: the server calls ``on_subscribe`` before the
+    subscription takes effect) and every ``SCENE_EVERY`` seconds (a subscription can also
+    come with no call at all, seen about once in ten tries), so a late client draws the robot
+    within a second."""
 
     def __init__(self) -> None:
         self.scenes: dict[int, tuple[Channel, bytes]] = {}
         self.subscribed: set[int] = set()
         self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._repeat, daemon=True,
+                                        name="twmr-mj foxglove scenes")
+        self._thread.start()
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         with self._lock:
             self.subscribed.add(channel.id)
             scene = self.scenes.get(channel.id)
         if scene is not None:
-            scene[0].log(scene[1], log_time=0)
+            timer = threading.Timer(RESEND_AFTER, scene[0].log, (scene[1],), {"log_time": 0})
+            timer.daemon = True
+            timer.start()
+
+    def _repeat(self) -> None:
+        while not self._stop.wait(SCENE_EVERY):
+            with self._lock:
+                scenes = list(self.scenes.values())
+            for channel, data in scenes:
+                channel.log(data, log_time=0)
+
+    def stop(self) -> None:
+        self._stop.set()
 
 
 class FoxgloveServer:
@@ -103,6 +128,7 @@ class FoxgloveServer:
                                                  context=self.context,
                                                  server_listener=self._listener)
         except RuntimeError as exc:
+            self._listener.stop()
             raise FoxgloveServeError(f"--foxglove-port {port}: cannot listen on {HOST} "
                                      f"({str(exc).splitlines()[0][:200]}); pick another "
                                      "(0: any free port)") from None
@@ -131,6 +157,7 @@ class FoxgloveServer:
         """Stop the server (idempotent)."""
         if not self.stopped:
             self.stopped = True
+            self._listener.stop()
             self._server.stop()
 
     def __enter__(self) -> FoxgloveServer:
@@ -180,17 +207,18 @@ class FoxgloveRecorder:
 
     def open(self, scenario: Scenario, plant: Plant) -> None:
         sch = schemas()
-        for key, name, schema in CHANNELS:
+        scene = scene_update(scenario, plant, self.prefix).SerializeToString()
+        for key, name, schema in CHANNELS:  # the scene's first (CHANNELS order: it is last)
             if key not in self._channels:
-                self._channels[key] = Channel(
+                self._channels[key] = channel = Channel(
                     topic(self.prefix, name), message_encoding=ENCODING, context=self.context,
                     schema=Schema(name=schema, encoding=ENCODING, data=sch[schema]))
-        scene = scene_update(scenario, plant, self.prefix).SerializeToString()
-        channel = self._channels["scene"]
-        if self._listener is not None:
-            with self._listener._lock:
-                self._listener.scenes[channel.id()] = (channel, scene)
-        channel.log(scene, log_time=0)
+                if key == "scene" and self._listener is not None:
+                    # registered before it is logged: a client subscribing in between gets it
+                    # from the listener, one subscribing before from the log below
+                    with self._listener._lock:
+                        self._listener.scenes[channel.id()] = (channel, scene)
+        self._channels["scene"].log(scene, log_time=0)
         self.messages += 1
         self._rows = []
         self._sent = time.perf_counter()
