@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from collections.abc import Sequence
 from typing import Any
 
 from twmr_mj import scenario as scenario_mod
-from twmr_mj.commands.common import add_search_option
+from twmr_mj.commands.common import UsageError, add_search_option
 
 
 def batch_errors() -> tuple[type[Exception], ...]:
@@ -58,3 +60,39 @@ def add_batch_options_no_duration(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run on this Dask scheduler instead of a local process pool")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def add_record_runs_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--record-runs`` / ``--record-dir`` (issue 18): record chosen runs of a batch, by
+    index (``what`` says what the index counts), never all by default."""
+    g = p.add_argument_group("recording chosen runs (MCAP, Foxglove schemas)")
+    g.add_argument("--record-runs", metavar="I,J,K-L",
+                   help=f"record these runs to MCAP ({what}); each is run again after the "
+                        "batch on the single-run loop, which gives the batch's numbers bit "
+                        "for bit (none by default)")
+    g.add_argument("--record-dir", default=".", metavar="DIR",
+                   help="folder of the --record-runs files STEM_runI.mcap (default: the "
+                        "current folder)")
+
+
+def open_run_recorder(args: argparse.Namespace, n: int, stem: str) -> Any:
+    """The ``--record-runs`` choice checked against a batch of ``n`` runs (None: not asked)."""
+    if getattr(args, "record_runs", None) is None:
+        return None
+    from twmr_mj.recorders.batch_runs import RecordRunsError, RunRecorder
+
+    try:
+        return RunRecorder(args.record_runs, n, args.record_dir, stem,
+                           force=bool(getattr(args, "force", False)))
+    except RecordRunsError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def record_runs(recorder: Any, tasks: Sequence[Any]) -> None:
+    """Run and record the chosen tasks (after the batch); one line per file on stderr."""
+    if recorder is None:
+        return
+    for r in recorder.record(tasks):
+        sc = r.result.scenario
+        print(f"wrote {r.path} (run {r.index}: {sc.name} {sc.controller}, seed {sc.seed}, "
+              f"IAE {r.result.metrics['iae']:.6g})", file=sys.stderr)

@@ -8,7 +8,12 @@ from pathlib import Path
 from typing import Any
 
 from twmr_mj import scenario as scenario_mod
-from twmr_mj.commands.batching import add_batch_options_no_duration
+from twmr_mj.commands.batching import (
+    add_batch_options_no_duration,
+    add_record_runs_options,
+    open_run_recorder,
+    record_runs,
+)
 from twmr_mj.commands.common import UsageError, dumps, writable_dir
 from twmr_mj.scenario import ScenarioError
 
@@ -53,6 +58,7 @@ def add_parser(sub: Any) -> None:
     st.add_argument("--no-discretisation", action="store_true",
                     help="leave out the 2 / 1 / 0.5 ms control-period runs")
     add_batch_options_no_duration(st)
+    add_record_runs_options(st, "run i = the i-th data line of runs.csv, the study's plan order")
     st.set_defaults(func=run)
 
 
@@ -69,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         if out.exists() and not args.force:
             raise UsageError(f"--out {args.out}: the study folder exists; use --force to "
                              "write into it")
+        recorder = open_run_recorder(args, len(plan.tasks), "study")
         engine = args.engine or "auto"
         pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine)
     except (study.StudyError, BatchError, ValueError) as exc:
@@ -97,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
                       f"{f'[{s.ci[0]:.3g}, {s.ci[1]:.3g}]':>25} {s.n:>4}  {s.verdict}")
     print(f"wrote {', '.join(str(p) for p in written)} ({len(result.outcomes)} runs in "
           f"{result.elapsed:.0f} s)", file=sys.stderr)
+    record_runs(recorder, result.plan.tasks)
     return 0
 
 

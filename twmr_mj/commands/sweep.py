@@ -9,9 +9,12 @@ from typing import Any
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.commands.batching import (
     add_batch_options,
+    add_record_runs_options,
     batch_errors,
     batch_scenario,
     open_batch_executor,
+    open_run_recorder,
+    record_runs,
 )
 from twmr_mj.commands.common import UsageError, dumps, writable_file
 
@@ -30,6 +33,8 @@ def add_parser(sub: Any) -> None:
     sw.add_argument("--plot", metavar="FILE.png",
                     help="box plot to write (default SCENARIO_sweep.png)")
     add_batch_options(sw)
+    add_record_runs_options(sw, "run = draw x number of controllers + the controller's "
+                                "position in --controllers")
     sw.set_defaults(func=run)
 
 
@@ -62,6 +67,7 @@ def _sweep(args: argparse.Namespace) -> int:
     draws = sweep.make_draws(args.draws, args.seed)
     tasks = sweep.prepare_tasks(bases, draws)
     plot = writable_file(args.plot or f"{bases[controllers[0]]['name']}_sweep.png", "--plot")
+    recorder = open_run_recorder(args, len(tasks), f"sweep_{bases[controllers[0]]['name']}")
     with open_batch_executor(args) as handle:
         bar = batch.ProgressLine(f"sweep {args.scenario}", len(tasks))
         bar.log(f"sweep {args.scenario}: {args.draws} draws x {len(controllers)} controllers "
@@ -84,4 +90,5 @@ def _sweep(args: argparse.Namespace) -> int:
         for d in sweep.DISTRIBUTIONS:
             print(f"  drawn: {d.describe()}")
     print(f"wrote {sweep.box_plot(result, plot)}", file=sys.stderr)
+    record_runs(recorder, tasks)
     return 0

@@ -10,9 +10,12 @@ from typing import Any
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.commands.batching import (
     add_batch_options,
+    add_record_runs_options,
     batch_errors,
     batch_scenario,
     open_batch_executor,
+    open_run_recorder,
+    record_runs,
 )
 from twmr_mj.commands.common import UsageError, dumps, writable_file
 
@@ -44,6 +47,7 @@ def add_parser(sub: Any) -> None:
     tn.add_argument("--resume", action="store_true",
                     help="continue from the checkpoint beside --out")
     add_batch_options(tn)
+    add_record_runs_options(tn, "run i = the tuned gains on the i-th scenario")
     tn.set_defaults(func=run)
 
 
@@ -62,6 +66,7 @@ def _tune(args: argparse.Namespace) -> int:
     names = "+".join(config.names)
     out = writable_file(args.out or f"{names}_{controller}.toml", "--out")
     paths = tune.output_paths(out)
+    recorder = open_run_recorder(args, len(config.scenarios), f"tune_{names}_{controller}")
     if args.resume and not paths["checkpoint"].is_file():
         raise UsageError(f"--resume: no checkpoint at {paths['checkpoint']}")
     if args.resume:
@@ -86,6 +91,7 @@ def _tune(args: argparse.Namespace) -> int:
         _print_result(result, config)
     for p in written:
         print(f"wrote {p}", file=sys.stderr)
+    record_runs(recorder, config.tasks([result.gains]))
     return 0
 
 
