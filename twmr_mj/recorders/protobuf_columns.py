@@ -62,7 +62,9 @@ def varints(values: NDArray[np.integer]) -> tuple[NDArray[np.uint8], NDArray[np.
     n = v.shape[0]
     k = len(varint_bytes(int(v.max()))) if n else 1
     shifts = np.arange(0, 7 * k, 7, dtype=np.int64)
-    more = v[:, None] >= (np.int64(1) << (shifts + 7))
+    # the thresholds 2**(7(j+1)) as uint64 (2**63 does not fit an int64)
+    more = v.astype(np.uint64)[:, None] >= np.array([1 << (7 * (j + 1)) for j in range(k)],
+                                                    dtype=np.uint64)
     low = ((v[:, None] >> shifts) & 0x7F).astype(np.uint8)
     out = np.bitwise_or(low, more.view(np.uint8) << np.uint8(7), dtype=np.uint8)
     used = np.ones((n, k), dtype=bool)
