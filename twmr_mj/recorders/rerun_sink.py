@@ -75,6 +75,10 @@ to create its window) before the run starts."""
 SEND_EVERY = 0.1
 """Seconds of wall time between ``send_columns`` batches (what a live viewer lags by)."""
 MAX_BATCH = 1000
+SEND_EVERY_FILE = 2.0
+"""The same for a session that only saves (no viewer waits for the rows): each send costs
+15 ``send_columns`` of ~0.2-0.4 ms whatever its rows, so fewer, larger ones (issue 18)."""
+MAX_BATCH_FILE = 5000
 PATH_Z = 0.002
 """Height of the drawn paths [m], just above the grid."""
 
@@ -149,6 +153,8 @@ class RerunSession:
             raise ServeError("--view needs a display (DISPLAY is not set); use --serve to watch "
                              "in a browser, or --save FILE.rrd")
         self.runs = tuple(runs) if runs is not None else ()
+        self.live = bool(view or serve)
+        """A viewer watches (send often) rather than a file only."""
         self.web_url: str | None = None
         self.grpc_url: str | None = None
         self._server: subprocess.Popen[bytes] | None = None
@@ -427,6 +433,9 @@ class RerunRecorder:
         self.frames = 0
         self._rows: list[tuple[float, ...]] = []
         self._sent = 0.0
+        live = session.live
+        self._every = SEND_EVERY if live else SEND_EVERY_FILE
+        self._max_batch = MAX_BATCH if live else MAX_BATCH_FILE
         self._last_true: NDArray[np.float64] | None = None
         self._last_est: NDArray[np.float64] | None = None
         self._wheels: dict[str, tuple[float, float, float]] = {}
@@ -499,7 +508,7 @@ class RerunRecorder:
 
     def write(self, frame: tuple[float, ...]) -> None:
         self._rows.append(frame)
-        if len(self._rows) >= MAX_BATCH or time.perf_counter() - self._sent > SEND_EVERY:
+        if len(self._rows) >= self._max_batch or time.perf_counter() - self._sent > self._every:
             self._send()
 
     def close(self, result: RunResult | None) -> None:
