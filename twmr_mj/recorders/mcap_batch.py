@@ -25,6 +25,7 @@ import struct
 import zlib
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import IO, Any
 
@@ -51,9 +52,11 @@ from numpy.typing import NDArray
 from twmr_mj.recorders.protobuf_columns import Layout
 
 MAGIC = b"\x89MCAP0\r\n"
-ZSTD_LEVEL = 1
-"""zstd level of the chunks: level 1 compresses this data within a few per cent of the
-default 3 at about half the time (``tools/bench_recording.py`` measures the writer)."""
+ZSTD_LEVEL = -1
+"""zstd level of the chunks. On a 0.5 s chunk of a 1 kHz run (410 kB) measured here: level 3
+(zstd's default) 3.8 us of CPU per control step, ratio 2.09; level 1 2.3 us, 2.02; level -1
+1.7 us, 1.96; lz4 1.0 us, 1.64. Level -1 keeps the file within 7 % of level 3's at less than
+half the CPU (``tools/bench_recording.py`` measures the writer at level 3 beside it)."""
 
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
 """A Message record's bytes before its data: channel u16, sequence u32, log and publish time."""
@@ -98,14 +101,25 @@ class Rows:
 class BatchWriter:
     """Writes an MCAP file whose messages come a chunk at a time (see the module docstring).
 
+    A chunk's records are encoded on the caller's thread; compressing, checksumming, writing
+    and flushing it to the OS happen on one background thread (zstd, zlib and file writes
+    release the GIL, so on a second core they cost the simulation nothing), one chunk at a
+    time: ``write_batch`` first waits for the chunk before, so at most one chunk (one flush
+    interval) is ever in flight. Every other call waits for it too and then writes in order.
+
     Args:
         stream: a binary file open for writing (not closed here).
         level: zstd compression level of the chunks.
+        background: compress and write chunks on a background thread (False: in the call).
     """
 
-    def __init__(self, stream: IO[bytes], *, level: int = ZSTD_LEVEL) -> None:
+    def __init__(self, stream: IO[bytes], *, level: int = ZSTD_LEVEL,
+                 background: bool = True) -> None:
         self._out = stream
         self._zstd = zstandard.ZstdCompressor(level=level)
+        self._pool = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="twmr-mj mcap")
+                      if background else None)
+        self._pending: Future[None] | None = None
         self._pos = 0
         self._crc = 0
         self._schemas: list[Schema] = []
@@ -119,6 +133,12 @@ class BatchWriter:
         self._end_time = 0
 
     # ---- low level -------------------------------------------------------------------------
+    def _wait(self) -> None:
+        """Until the chunk in flight is on its way to the OS (re-raises its error)."""
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            pending.result()
+
     def _write(self, data: bytes) -> int:
         """Append to the data section; returns the offset written at."""
         at = self._pos
@@ -138,11 +158,13 @@ class BatchWriter:
     # ---- the data section ------------------------------------------------------------------
     def start(self, profile: str = "", library: str = "") -> None:
         """The magic and the header."""
+        self._wait()
         self._write(MAGIC)
         self._write(self._record(Header(profile=profile, library=library)))
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         """A schema record; returns its id (1, 2, ...)."""
+        self._wait()
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
         self._write(self._record(schema))
@@ -150,6 +172,7 @@ class BatchWriter:
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
         """A channel record; returns its id (1, 2, ...)."""
+        self._wait()
         channel = Channel(id=len(self._channels) + 1, topic=topic,
                           message_encoding=message_encoding, schema_id=schema_id, metadata={})
         self._channels.append(channel)
@@ -158,6 +181,7 @@ class BatchWriter:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record (indexed in the summary)."""
+        self._wait()
         rec = self._record(Metadata(name=name, metadata=data))
         at = self._write(rec)
         self._metadata_indexes.append(MetadataIndex(offset=at, length=len(rec), name=name))
@@ -199,7 +223,25 @@ class BatchWriter:
     def _chunk(self, records: bytes, indexes: Mapping[int, NDArray[np.uint64]], start: int,
                end: int) -> int:
         """A Chunk record of ``records`` and its Message Index records ((log time, offset)
-        pairs per channel); returns the number of messages."""
+        pairs per channel), written and flushed to the OS in the background; returns the
+        number of messages."""
+        count = 0
+        for channel, pairs in indexes.items():
+            self._counts[channel] += pairs.shape[0]
+            count += pairs.shape[0]
+        self._chunks += 1
+        self._messages += count
+        self._start_time = start if self._start_time is None else min(self._start_time, start)
+        self._end_time = max(self._end_time, end)
+        self._wait()
+        if self._pool is None:
+            self._write_chunk(records, indexes, start, end)
+        else:
+            self._pending = self._pool.submit(self._write_chunk, records, indexes, start, end)
+        return count
+
+    def _write_chunk(self, records: bytes, indexes: Mapping[int, NDArray[np.uint64]],
+                     start: int, end: int) -> None:
         compressed = self._zstd.compress(records)
         chunk = self._record(Chunk(message_start_time=start, message_end_time=end,
                                    uncompressed_size=len(records),
@@ -209,33 +251,34 @@ class BatchWriter:
         index_at = self._pos
         index_offsets: dict[int, int] = {}
         index = bytearray()
-        count = 0
         for channel, pairs in indexes.items():
             m = pairs.shape[0]
             index_offsets[channel] = index_at + len(index)
             index += struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, channel, 16 * m)
             index += pairs.tobytes()
-            self._counts[channel] += m
-            count += m
         self._write(bytes(index))
+        self._out.flush()
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_at,
             chunk_length=len(chunk), message_index_offsets=index_offsets,
             message_index_length=len(index), compression="zstd",
             compressed_size=len(compressed), uncompressed_size=len(records)))
-        self._chunks += 1
-        self._messages += count
-        self._start_time = start if self._start_time is None else min(self._start_time, start)
-        self._end_time = max(self._end_time, end)
-        return count
 
     def flush(self) -> None:
-        """Hand everything written to the OS (survives the process's death, not the OS's)."""
+        """Hand everything written to the OS (survives the process's death, not the OS's);
+        a chunk is flushed by itself once written."""
+        self._wait()
         self._out.flush()
 
     # ---- the end -----------------------------------------------------------------------------
     def finish(self) -> None:
-        """Data end (with the data section's CRC), the summary, the footer, the magic."""
+        """Data end (with the data section's CRC), the summary, the footer, the magic; the
+        background thread ends."""
+        try:
+            self._wait()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
         self._write(self._record(DataEnd(data_section_crc=self._crc)))
         summary_start = self._pos
         b = RecordBuilder()

@@ -6,12 +6,14 @@ Foxglove ones. Metadata records ``twmr_mj.run`` (scenario as JSON) at the start 
 ``twmr_mj.result`` (metrics and counts) at the end.
 
 Writing: frames are kept as rows and written as one chunk (zstd) every ``flush_every`` seconds
-of simulation time (0.5 s by default) or one second of wall time, whichever comes first, and the
-file object is flushed to the OS. The chunk is encoded and assembled for all its rows at once
-(``topics.FrameEncoder``, ``mcap_batch.BatchWriter``): about 1 us per control step for its four
-or five messages, where ``mcap``'s per-message writer took ~30 us (``tools/bench_recording.py``
-has the measurement and the other candidates). A process killed mid-run (SIGKILL) therefore
-loses at most the chunk it had not flushed yet: less than one second of simulation. The file is
+of simulation time (0.5 s by default, looked at every ``CHECK_EVERY`` frames) or one second of
+wall time, whichever comes first, and the file object is flushed to the OS. The chunk's records
+are encoded for all its rows at once (``topics.message_layouts``, ``mcap_batch.Rows``) and
+compressed and written on a background thread (``mcap_batch.BatchWriter``), one chunk in flight
+at most: a few microseconds per control step for its four or five messages, where ``mcap``'s
+per-message writer took ~30 us (``tools/bench_recording.py`` has the measurement and the other
+candidates). A process killed mid-run (SIGKILL) therefore loses at most the rows not yet in a
+chunk and the chunk in flight: less than one second of simulation. The file is
 written as ``<name>.partial`` and renamed onto ``<name>`` at the end (see ``paths``), so the torn
 file of a killed run is the ``.partial``; ``mcap``'s ``NonSeekingReader`` reads it up to the cut.
 Memory stays flat: the writer keeps one chunk index entry per flush (a few dozen bytes) and
@@ -197,8 +199,7 @@ class McapRecorder:
         rows.append(frame)
         if len(rows) >= self._check_at:  # the clocks every CHECK_EVERY frames, not each one
             if frame[0] >= self._next_flush or time.perf_counter() - self._wall > FLUSH_WALL:
-                self._drain()
-                self.file.flush()
+                self._drain()  # the chunk goes to the OS by itself (mcap_batch, in background)
                 self._next_flush = frame[0] + self.file.flush_every
                 self._wall = time.perf_counter()
                 self._check_at = CHECK_EVERY

@@ -246,17 +246,20 @@ class Layout:
         plan = self._plan or self._compile()
         data = np.tile(plan.template, (n, 1))
         mask = np.tile(plan.fixed, (n, 1))
+        # doubles through little-endian float64 views of the (unaligned) byte slots: numpy
+        # copies 8-byte elements, ten times faster than the same bytes one at a time
         for at, name in plan.f64:
-            col = np.ascontiguousarray(columns[name], dtype="<f8")
-            data[:, at:at + 8] = col.view(np.uint8).reshape(n, 8)
-        for at, name in plan.u64:
-            col = np.ascontiguousarray(columns[name], dtype="<u8")
-            data[:, at:at + 8] = col.view(np.uint8).reshape(n, 8)
+            data[:, at:at + 8].view("<f8")[:, 0] = columns[name]
+        as_bytes: dict[str, NDArray[np.uint8]] = {}
+        for at, name in plan.u64:  # the same column in every record: converted once
+            if name not in as_bytes:
+                col = np.ascontiguousarray(columns[name], dtype="<u8")
+                as_bytes[name] = col.view(np.uint8).reshape(n, 8)
+            data[:, at:at + 8] = as_bytes[name]
         for at, taglen, count, name in plan.blocks:
-            block = np.ascontiguousarray(columns[name], dtype="<f8")
-            stride = taglen + 8
-            view = data[:, at:at + count * stride].reshape(n, count, stride)
-            view[:, :, taglen:] = block.view(np.uint8).reshape(n, count, 8)
+            field = np.dtype({"names": ["v"], "formats": ["<f8"], "offsets": [taglen],
+                              "itemsize": taglen + 8})  # one (tag, double) field
+            data[:, at:at + count * (taglen + 8)].view(field)["v"] = columns[name]
         encoded: dict[str, tuple[NDArray[np.uint8], NDArray[np.bool_]]] = {}
         lengths: dict[str, NDArray[np.int64]] = {}
         for at, name in plan.varints:
@@ -267,10 +270,11 @@ class Layout:
             k = raw.shape[1]
             data[:, at:at + k] = raw
             mask[:, at:at + k] = used
+        varying: dict[tuple[str, ...], NDArray[np.int64]] = {}
         for at, width, fixed, cols in plan.lengths:
-            total = np.full(n, fixed, dtype=np.int64)
-            for c in cols:
-                total += lengths[c]
+            if cols not in varying:  # every record's timestamp: summed once
+                varying[cols] = np.sum([lengths[c] for c in cols], axis=0)
+            total = varying[cols] + fixed
             if width == 1:
                 data[:, at] = total.astype(np.uint8)
             else:
