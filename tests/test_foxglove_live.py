@@ -301,3 +301,19 @@ def test_cli_foxglove_bad_ports(tmp_path: Path) -> None:
         assert lines[0].startswith("twmr-mj: error: "), lines[0]
         for w in words:
             assert w in lines[0], (w, lines[0])
+
+
+def test_cli_foxglove_with_serve_prints_both_and_exits(tmp_path: Path) -> None:
+    proc = _cli("scenario", "spiral", "--duration", "0.3", "--serve", "--web-port", "0",
+                "--grpc-port", "0", "--foxglove", "--foxglove-port", "0", "--serve-wait", "0",
+                "--json", cwd=tmp_path)
+    try:
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 0, err
+    assert "serving the web viewer at http://127.0.0.1:" in err
+    assert re.search(r"serving Foxglove at ws://127\.0\.0\.1:\d+", err), err
+    json.loads(out)

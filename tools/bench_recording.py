@@ -10,7 +10,9 @@
 2. The candidates for the MCAP writer at 1 kHz, measured beside them: the writer of
    ``--before`` (``mcap``'s per-message ``Writer``, loaded from that git revision), the
    foxglove-sdk's MCAP sink fed with the same numpy-encoded messages (``Channel.log`` per
-   message, Rust underneath), and the batched writer at zstd level 3 instead of 1.
+   message, Rust underneath), and the batched writer at zstd level 3 instead of -1.
+   CPU time counts every thread (rerun's and the MCAP writer's background threads too); on a
+   shared machine wall time moves with the neighbours' load, CPU time much less.
 3. Peak RSS (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` in a wrapper process whose only
    child is the ``twmr-mj`` command), wall time and file size of a ``--long``-second
    (10-minute) simulated run: plain, ``--save``, ``--record`` at 1 kHz and at 100 Hz.
@@ -35,7 +37,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from twmr_mj import loop, scenario  # noqa: E402
-from twmr_mj.recorders import mcap_batch  # noqa: E402
 from twmr_mj.recorders.mcap_sink import McapFile, McapRecorder  # noqa: E402
 from twmr_mj.recorders.rerun_sink import DISPLAY_RATE, RerunSession  # noqa: E402
 
@@ -110,26 +111,33 @@ def cases(sc: scenario.Scenario, folder: Path, before: str
             writer.close()
         out["sdk"] = ("  foxglove-sdk MCAP sink, per message", sdk, folder / "sdk.mcap")
 
+    try:  # (absent before issue 18: the script also runs on an older checkout)
+        from twmr_mj.recorders import mcap_batch
+    except ImportError:
+        return out
+
     def level3() -> None:
         f = McapFile(folder / "l3.mcap", force=True)
         writer = f.writer
         writer._zstd = mcap_batch.zstandard.ZstdCompressor(level=3)
         loop.run(sc, recorders=[f.recorder()])
         f.close()
-    out["level3"] = ("  batched, zstd level 3 (not 1)", level3, folder / "l3.mcap")
+    out["level3"] = (f"  batched, zstd level 3 (not {mcap_batch.ZSTD_LEVEL})", level3,
+                     folder / "l3.mcap")
     return out
 
 
 def timed(runs: dict[str, tuple[str, Callable[[], Any], Path | None]], repeats: int
-          ) -> dict[str, tuple[float, float]]:
-    best = {k: (float("inf"), float("inf")) for k in runs}
+          ) -> dict[str, tuple[float, float, float]]:
+    """Best (wall, process CPU, this thread's CPU) of each case [s]."""
+    best = {k: (float("inf"),) * 3 for k in runs}
     runs["plain"][1]()  # warm up: compiled model cache, fuzzy tables, imports
     for _ in range(repeats):
         for key, (_, fn, _) in runs.items():
-            w, c = time.perf_counter(), time.process_time()
+            w, c, m = time.perf_counter(), time.process_time(), time.thread_time()
             fn()
-            w, c = time.perf_counter() - w, time.process_time() - c
-            best[key] = (min(best[key][0], w), min(best[key][1], c))
+            got = (time.perf_counter() - w, time.process_time() - c, time.thread_time() - m)
+            best[key] = tuple(min(a, b) for a, b in zip(best[key], got, strict=True))
     return best
 
 
@@ -163,21 +171,21 @@ def main() -> None:
               f"{1 / sc.control_dt:g} Hz ({n} steps), best of {args.repeats}; ratios to the "
               "plain run")
         print(f"{'case':<40} {'wall':>7} {'ratio':>6} {'CPU':>7} {'ratio':>6} "
-              f"{'us/step':>8} {'file':>8}")
-        w0, c0 = best["plain"]
+              f"{'thread':>7} {'ratio':>6} {'file':>8}")
+        w0, c0, m0 = best["plain"]
         for key, (label, _, path) in runs.items():
-            w, c = best[key]
+            w, c, m = best[key]
             size = f"{path.stat().st_size / 1e6:.1f} MB" if path is not None else ""
             print(f"{label:<40} {w:6.3f}s {w / w0:5.2f}x {c:6.3f}s {c / c0:5.2f}x "
-                  f"{(w - w0) / n * 1e6:+8.1f} {size:>8}")
+                  f"{m:6.3f}s {m / m0:5.2f}x {size:>8}")
             if key == "record100":
                 print("candidates for the writer (1 kHz):")
-        slow = best["save"][0] / w0 - 1.0
-        print(f"target --save <= +10 %: {100 * slow:+.1f} % "
-              f"({'met' if slow <= 0.10 else 'NOT met'})")
-        ratio = best["record"][0] / w0
-        print(f"target --record (1 kHz) <= 1.5x: x{ratio:.2f} "
-              f"({'met' if ratio <= 1.5 else 'NOT met'})")
+        print("(CPU: every thread of the process; thread: the simulation's own thread, what a "
+              "run takes with a core free for the writers' background threads)")
+        for key, label, limit in (("save", "--save", 1.10), ("record", "--record 1 kHz", 1.5)):
+            w, c, m = (a / b for a, b in zip(best[key], best["plain"], strict=True))
+            print(f"target {label} <= x{limit:g}: wall x{w:.2f}, CPU x{c:.2f}, thread x{m:.2f} "
+                  f"({'met' if c <= limit else 'NOT met'} in CPU)")
 
         if args.skip_rss:
             return

@@ -49,7 +49,7 @@ from mcap.records import (
 )
 from numpy.typing import NDArray
 
-from twmr_mj.recorders.protobuf_columns import Layout
+from twmr_mj.recorders.protobuf_columns import Encoded, Layout
 
 MAGIC = b"\x89MCAP0\r\n"
 ZSTD_LEVEL = -1
@@ -202,7 +202,6 @@ class BatchWriter:
         if n == 0:
             return 0
         enc = rows.layout.encode(columns, n)
-        records = enc.packed()
         t = np.asarray(columns[LOG_TIME], dtype=np.int64)
         sizes = np.empty((n, len(rows.streams)), dtype=np.int64)
         for j, (s, rec) in enumerate(zip(rows.streams, rows.records, strict=True)):
@@ -218,13 +217,14 @@ class BatchWriter:
             pairs = np.column_stack([t[keep], offsets[keep, j]]).astype("<u8")
             if len(pairs):
                 indexes[s.channel] = pairs
-        return self._chunk(records, indexes, int(t[0]), int(t[-1]))
+        return self._chunk(enc, indexes, int(t[0]), int(t[-1]))
 
-    def _chunk(self, records: bytes, indexes: Mapping[int, NDArray[np.uint64]], start: int,
-               end: int) -> int:
-        """A Chunk record of ``records`` and its Message Index records ((log time, offset)
-        pairs per channel), written and flushed to the OS in the background; returns the
-        number of messages."""
+    def _chunk(self, records: bytes | Encoded, indexes: Mapping[int, NDArray[np.uint64]],
+               start: int, end: int) -> int:
+        """A Chunk record of ``records`` (bytes, or rows still padded: packed in the
+        background, where numpy's boolean indexing runs without the GIL) and its Message
+        Index records ((log time, offset) pairs per channel), written and flushed to the OS in
+        the background; returns the number of messages."""
         count = 0
         for channel, pairs in indexes.items():
             self._counts[channel] += pairs.shape[0]
@@ -240,8 +240,9 @@ class BatchWriter:
             self._pending = self._pool.submit(self._write_chunk, records, indexes, start, end)
         return count
 
-    def _write_chunk(self, records: bytes, indexes: Mapping[int, NDArray[np.uint64]],
+    def _write_chunk(self, rows: bytes | Encoded, indexes: Mapping[int, NDArray[np.uint64]],
                      start: int, end: int) -> None:
+        records = rows if isinstance(rows, bytes) else rows.packed()
         compressed = self._zstd.compress(records)
         chunk = self._record(Chunk(message_start_time=start, message_end_time=end,
                                    uncompressed_size=len(records),
