@@ -98,10 +98,10 @@ def reference_path(sc: Scenario, max_points: int = 4000) -> NDArray[np.float64]:
     """The reference position over the run, (n, 2) [m], at most ``max_points`` samples."""
     ref = sc.make_reference()
     n = max(2, min(max_points, round(sc.duration / 0.01) + 1))
-    out = np.empty((n, 2))
-    for i, t in enumerate(np.linspace(0.0, sc.duration, n)):
-        s = ref.sample(float(t))
-        out[i] = s[0], s[1]
+    # the vectorised sampler the loop runs on (one call: 4000 ``sample`` calls took ~40 ms,
+    # 6 % of a 30 s run, in every recorder's ``open``)
+    out: NDArray[np.float64] = np.ascontiguousarray(
+        ref.sample_array(np.linspace(0.0, sc.duration, n))[:, :2], dtype=float)
     return out
 
 
