@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import struct
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,3 +193,21 @@ def read_chunk(data: bytes, at: int) -> bytes:
         if compression == "zstd" else raw
     assert zlib.crc32(out) == crc
     return out
+
+
+def test_mcap_recorder_buffer_grows_past_its_first_size(tmp_path: Path) -> None:
+    """A flush interval longer than the frame buffer's first 1024 rows (a slow run, or
+    ``flush_every`` raised): the buffer grows and every frame still reads back exactly."""
+    from twmr_mj import loop, scenario
+    from twmr_mj.frames import TraceRecorder
+    from twmr_mj.recorders.mcap_sink import START_ROWS, McapFile, decode_frame
+
+    f = McapFile(tmp_path / "long.mcap", flush_every=3.0)
+    trace = TraceRecorder(None)
+    loop.run(scenario.load("spiral", ["duration=2.5"]), recorders=[f.recorder(), trace])
+    f.close()
+    assert len(trace.rows) == 2500 > 2 * START_ROWS
+    with open(tmp_path / "long.mcap", "rb") as fh:
+        frames = [decode_frame(m.data) for _, c, m in make_reader(fh).iter_messages(
+            topics=["/frame"], log_time_order=True)]
+    assert frames == trace.rows

@@ -22,9 +22,9 @@ nothing else that grows with the run.
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
+import struct
 import time
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -67,6 +67,11 @@ FLUSH_EVERY = 0.5
 chunk being written)."""
 FLUSH_WALL = 1.0
 """Seconds of wall time between flushes at the latest (for runs slower than real time)."""
+_NF = len(FRAME_FIELDS)
+_ROW = struct.Struct(f"<{_NF}d")
+_pack = _ROW.pack_into
+START_ROWS = 1024
+"""Rows the frame buffer holds at first (0.5 s at 1 kHz fits; it doubles when needed)."""
 CHECK_EVERY = 16
 """Frames between looks at the flush clocks (a flush comes at most this many frames late:
 16 ms of simulation at 1 kHz)."""
@@ -169,9 +174,11 @@ class McapRecorder:
         self.rate = rate
         self.frames = 0
         self.messages = 0
-        self._rows: list[tuple[float, ...]] = []
+        self._buf = bytearray(_ROW.size * START_ROWS)
+        self._n = 0  # rows in _buf
         self._next_flush = 0.0
         self._wall = 0.0
+        self._check_at = 1
         self._ch: dict[str, int] = {}
 
     # ---- Recorder protocol -------------------------------------------------------------------
@@ -189,22 +196,26 @@ class McapRecorder:
         f.flush()  # schemas, channels and the scene are on disk before the first step
         layouts = message_layouts(p)
         self._batch = Rows([Stream(self._ch[k], layouts[k], PRESENT.get(k)) for k in PER_FRAME])
-        self._rows = []
+        self._n = 0
         self._next_flush = f.flush_every
         self._wall = time.perf_counter()
         self._check_at = 1
 
     def write(self, frame: tuple[float, ...]) -> None:
-        rows = self._rows
-        rows.append(frame)
-        if len(rows) >= self._check_at:  # the clocks every CHECK_EVERY frames, not each one
+        n = self._n
+        if (n + 1) * _ROW.size > len(self._buf):
+            self._buf = self._buf + bytes(len(self._buf))  # twice the rows (a new object: an
+            # array viewing the old one may still be alive)
+        _pack(self._buf, n * _ROW.size, *frame)  # the floats to bytes now: no 42 objects kept
+        self._n = n = n + 1
+        if n >= self._check_at:  # the clocks every CHECK_EVERY frames, not each one
             if frame[0] >= self._next_flush or time.perf_counter() - self._wall > FLUSH_WALL:
                 self._drain()  # the chunk goes to the OS by itself (mcap_batch, in background)
                 self._next_flush = frame[0] + self.file.flush_every
                 self._wall = time.perf_counter()
                 self._check_at = CHECK_EVERY
             else:
-                self._check_at = len(rows) + CHECK_EVERY
+                self._check_at = n + CHECK_EVERY
 
     def close(self, result: RunResult | None) -> None:
         try:
@@ -222,12 +233,11 @@ class McapRecorder:
 
     # ---- writing -----------------------------------------------------------------------------
     def _drain(self) -> None:
-        rows = self._rows
-        if not rows:
+        n = self._n
+        if not n:
             return
-        self._rows = []
-        n = len(rows)
-        a = np.fromiter(itertools.chain.from_iterable(rows), dtype=np.float64,
-                        count=n * len(FRAME_FIELDS)).reshape(n, len(FRAME_FIELDS))
+        self._n = 0
+        a = np.frombuffer(self._buf, dtype="<f8", count=n * _NF).reshape(n, _NF)
+        # (frame_columns copies what the encoding reads: _buf is free again when this returns)
         self.messages += self.file.writer.write_batch(self._batch, frame_columns(a), n)
         self.frames += n
