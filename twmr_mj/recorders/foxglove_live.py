@@ -80,14 +80,21 @@ class _Listener(ServerListener):
     def __init__(self) -> None:
         self.scenes: dict[int, tuple[Channel, bytes]] = {}
         self.subscribed: set[int] = set()
+        self._count = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._repeat, daemon=True,
                                         name="twmr-mj foxglove scenes")
         self._thread.start()
 
+    @property
+    def subscriptions(self) -> int:
+        """Subscriptions seen so far (any client, any channel)."""
+        return self._count
+
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         with self._lock:
+            self._count += 1
             self.subscribed.add(channel.id)
             scene = self.scenes.get(channel.id)
         if scene is not None:
@@ -203,6 +210,8 @@ class FoxgloveRecorder:
         self._channels: dict[str, Any] = {}
         self._rows: list[tuple[float, ...]] = []
         self._sent = 0.0
+        self._scene = b""
+        self._seen = 0
         self._layouts = message_layouts(prefix)
 
     def open(self, scenario: Scenario, plant: Plant) -> None:
@@ -219,6 +228,8 @@ class FoxgloveRecorder:
                     with self._listener._lock:
                         self._listener.scenes[channel.id()] = (channel, scene)
         self._channels["scene"].log(scene, log_time=0)
+        self._scene = scene
+        self._seen = self._listener.subscriptions if self._listener is not None else 0
         self.messages += 1
         self._rows = []
         self._sent = time.perf_counter()
@@ -233,6 +244,9 @@ class FoxgloveRecorder:
 
     def _send(self) -> None:
         self._sent = time.perf_counter()
+        if self._listener is not None and self._listener.subscriptions != self._seen:
+            self._seen = self._listener.subscriptions  # someone subscribed since: the scene
+            self._channels["scene"].log(self._scene, log_time=0)  # again, from this thread
         rows = self._rows
         if not rows:
             return
