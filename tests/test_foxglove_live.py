@@ -76,15 +76,18 @@ class Client:
         return {c["topic"]: c for c in self.channels.values()}
 
     def subscribe(self, topic_names: list[str] | None = None) -> None:
-        subs = []
-        for cid, ch in self.channels.items():
-            if topic_names is None or ch["topic"] in topic_names:
-                sid = len(self.by_sub) + 1
-                self.by_sub[sid] = ch["topic"]
-                subs.append({"id": sid, "channelId": cid})
-        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        self._send_subscribe([cid for cid, ch in self.channels.items()
+                              if topic_names is None or ch["topic"] in topic_names])
         self._thread = threading.Thread(target=self._read, daemon=True)
         self._thread.start()
+
+    def _send_subscribe(self, channel_ids: list[int]) -> None:
+        subs = []
+        for cid in channel_ids:
+            sid = len(self.by_sub) + 1
+            self.by_sub[sid] = self.channels[cid]["topic"]
+            subs.append({"id": sid, "channelId": cid})
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
 
     def count(self, scene: bool = False) -> int:
         """Messages so far (the scene, repeated every second, only if ``scene``)."""
@@ -276,7 +279,7 @@ def test_cli_foxglove_serves_the_mcap_files_messages_then_exits(tmp_path: Path) 
             compared += 1
     print(f"{compared} live messages equal the MCAP file's; topics {sorted(got)}")
     assert len(got["/frame"]) >= 10
-    assert set(got) == {topics.topic("", name) for _, name, _ in topics.CHANNELS}
+    assert set(got) == {topics.topic("", name) for _, name, _ in topics.CHANNELS}, err
 
 
 def test_cli_foxglove_bad_ports(tmp_path: Path) -> None:

@@ -118,7 +118,7 @@ class Outputs:
             from twmr_mj.recorders.foxglove_live import FoxgloveServeError, FoxgloveServer
 
             try:
-                self.foxglove = FoxgloveServer(port=args.foxglove_port)
+                self.foxglove = FoxgloveServer(port=args.foxglove_port, runs=runs)
             except FoxgloveServeError as exc:
                 if self.rerun is not None:
                     self.rerun.shutdown()

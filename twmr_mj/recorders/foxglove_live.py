@@ -26,7 +26,7 @@ import contextlib
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -124,11 +124,17 @@ class FoxgloveServer:
         FoxgloveServeError: the port is outside 0..65535 or in use.
     """
 
-    def __init__(self, port: int = 8765, name: str = "twmr-mj") -> None:
+    def __init__(self, port: int = 8765, name: str = "twmr-mj",
+                 runs: Sequence[str] = ("",)) -> None:
         if not 0 <= port < 65536:
             raise FoxgloveServeError(f"--foxglove-port {port}: expected a port in 1..65535 "
                                      "(0: any free port)")
         self.context = Context()
+        # every run's channels before the server listens: foxglove-sdk 0.30 advertises a
+        # channel created while a client is connected a moment before it accepts
+        # subscriptions to it, and rejects one sent at once ("unknown channel"; seen for
+        # about one run in three with a client subscribing as soon as it sees the channels)
+        self._run_channels = {prefix: make_channels(self.context, prefix) for prefix in runs}
         self._listener = _Listener()
         try:
             self._server = foxglove.start_server(name=name, host=HOST, port=port,
@@ -146,7 +152,8 @@ class FoxgloveServer:
 
     def recorder(self, prefix: str = "", rate: float | None = LIVE_RATE) -> FoxgloveRecorder:
         """A Recorder that serves one run live (topics under ``prefix``)."""
-        return FoxgloveRecorder(self.context, prefix=prefix, rate=rate, listener=self._listener)
+        return FoxgloveRecorder(self.context, prefix=prefix, rate=rate, listener=self._listener,
+                                channels=self._run_channels.get(prefix))
 
     @property
     def subscriptions(self) -> int:
@@ -186,6 +193,14 @@ def foxglove_sdk_mcap(path: str | Path) -> tuple[Context, MCAPWriter]:
     return context, writer
 
 
+def make_channels(context: Context, prefix: str) -> dict[str, Channel]:
+    """The channels of one run (``topics.CHANNELS``) in ``context``, by key."""
+    sch = schemas()
+    return {key: Channel(topic(prefix, name), message_encoding=ENCODING, context=context,
+                         schema=Schema(name=schema, encoding=ENCODING, data=sch[schema]))
+            for key, name, schema in CHANNELS}
+
+
 class FoxgloveRecorder:
     """The ``Recorder`` that logs one run's messages into a ``foxglove.Context``.
 
@@ -198,7 +213,7 @@ class FoxgloveRecorder:
     """
 
     def __init__(self, context: Context, *, prefix: str = "", rate: float | None = LIVE_RATE,
-                 listener: _Listener | None = None,
+                 listener: _Listener | None = None, channels: dict[str, Any] | None = None,
                  on_send: Callable[[], None] | None = None) -> None:
         self.context = context
         self.prefix = prefix
@@ -207,7 +222,7 @@ class FoxgloveRecorder:
         self.messages = 0
         self._listener = listener
         self._on_send = on_send
-        self._channels: dict[str, Any] = {}
+        self._channels: dict[str, Any] = dict(channels or {})
         self._rows: list[tuple[float, ...]] = []
         self._sent = 0.0
         self._scene = b""
@@ -215,18 +230,13 @@ class FoxgloveRecorder:
         self._layouts = message_layouts(prefix)
 
     def open(self, scenario: Scenario, plant: Plant) -> None:
-        sch = schemas()
         scene = scene_update(scenario, plant, self.prefix).SerializeToString()
-        for key, name, schema in CHANNELS:  # the scene's first (CHANNELS order: it is last)
-            if key not in self._channels:
-                self._channels[key] = channel = Channel(
-                    topic(self.prefix, name), message_encoding=ENCODING, context=self.context,
-                    schema=Schema(name=schema, encoding=ENCODING, data=sch[schema]))
-                if key == "scene" and self._listener is not None:
-                    # registered before it is logged: a client subscribing in between gets it
-                    # from the listener, one subscribing before from the log below
-                    with self._listener._lock:
-                        self._listener.scenes[channel.id()] = (channel, scene)
+        if not self._channels:
+            self._channels = make_channels(self.context, self.prefix)
+        if self._listener is not None:  # registered before it is logged (see _Listener)
+            channel = self._channels["scene"]
+            with self._listener._lock:
+                self._listener.scenes[channel.id()] = (channel, scene)
         self._channels["scene"].log(scene, log_time=0)
         self._scene = scene
         self._seen = self._listener.subscriptions if self._listener is not None else 0
