@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from collections.abc import Sequence
 from typing import Any
 
 from twmr_mj import scenario as scenario_mod
-from twmr_mj.commands.common import add_search_option
+from twmr_mj.commands.common import UsageError, add_search_option, output_dir, say_default
 
 
 def batch_errors() -> tuple[type[Exception], ...]:
@@ -68,3 +70,53 @@ def add_batch_options_no_duration(p: argparse.ArgumentParser) -> None:
                    help="run on this Dask scheduler instead of a local process pool")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_quiet_option(p)
+
+
+def add_record_runs_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--record-runs`` / ``--record-dir`` (issue 18): record chosen runs of a batch, by
+    index (``what`` says what the index counts), never all by default."""
+    g = p.add_argument_group("recording chosen runs (MCAP, Foxglove schemas)")
+    g.add_argument("--record-runs", metavar="I,J,K-L",
+                   help=f"record these runs to MCAP ({what}); each is run again after the "
+                        "batch on the single-run loop, which gives the batch's numbers bit "
+                        "for bit (none by default)")
+    g.add_argument("--record-dir", metavar="DIR",
+                   help="folder of the --record-runs files STEM_runI.mcap (default: the "
+                        "command's output folder, out/COMMAND/)")
+
+
+def open_run_recorder(args: argparse.Namespace, n: int, stem: str, command: str) -> Any:
+    """The ``--record-runs`` choice checked against a batch of ``n`` runs (None: not asked);
+    the files go to ``--record-dir`` or the command's default output folder."""
+    if getattr(args, "record_runs", None) is None:
+        return None
+    from twmr_mj.recorders.batch_runs import RecordRunsError, RunRecorder
+
+    folder = output_dir(args.record_dir, command, "--record-dir")
+    made = []  # the default folder and the parents this call makes (removed if refused)
+    if not args.record_dir:
+        p = folder
+        while not p.exists():
+            made.append(p)
+            p = p.parent
+        folder.mkdir(parents=True, exist_ok=True)
+    try:
+        rec = RunRecorder(args.record_runs, n, str(folder), stem,
+                          force=bool(getattr(args, "force", False)))
+    except RecordRunsError as exc:
+        for p in made:  # nothing left behind by a refused command
+            p.rmdir()
+        raise UsageError(str(exc)) from None
+    if not args.record_dir:
+        say_default(folder, "--record-dir DIR")
+    return rec
+
+
+def record_runs(recorder: Any, tasks: Sequence[Any]) -> None:
+    """Run and record the chosen tasks (after the batch); one line per file on stderr."""
+    if recorder is None:
+        return
+    for r in recorder.record(tasks):
+        sc = r.result.scenario
+        print(f"wrote {r.path} (run {r.index}: {sc.name} {sc.controller}, seed {sc.seed}, "
+              f"IAE {r.result.metrics['iae']:.6g})", file=sys.stderr)

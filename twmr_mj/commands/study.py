@@ -8,7 +8,12 @@ from pathlib import Path
 from typing import Any
 
 from twmr_mj import scenario as scenario_mod
-from twmr_mj.commands.batching import add_batch_options_no_duration
+from twmr_mj.commands.batching import (
+    add_batch_options_no_duration,
+    add_record_runs_options,
+    open_run_recorder,
+    record_runs,
+)
 from twmr_mj.commands.common import UsageError, dumps, output_dir, say_default
 from twmr_mj.scenario import ScenarioError
 
@@ -63,6 +68,7 @@ def add_parser(sub: Any) -> None:
     st.add_argument("--no-discretisation", action="store_true",
                     help="leave out the 2 / 1 / 0.5 ms control-period runs")
     add_batch_options_no_duration(st)
+    add_record_runs_options(st, "run i = the i-th data line of runs.csv, the study's plan order")
     st.set_defaults(func=run)
 
 
@@ -85,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         if out.exists() and not args.force:
             raise UsageError(f"--out {out}: the study folder exists; use --force to "
                              "write into it")
+        recorder = open_run_recorder(args, len(plan.tasks), "study", "study")
         engine = args.engine or "auto"
         pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine,
                                  quiet=args.quiet)
@@ -117,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
         print(STUDY_SIGN)
     print(f"wrote {', '.join(str(p) for p in written)} ({len(result.outcomes)} runs in "
           f"{result.elapsed:.0f} s)", file=sys.stderr)
+    record_runs(recorder, result.plan.tasks)
     return 0
 
 

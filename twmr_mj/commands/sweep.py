@@ -9,9 +9,12 @@ from typing import Any
 from twmr_mj import scenario as scenario_mod
 from twmr_mj.commands.batching import (
     add_batch_options,
+    add_record_runs_options,
     batch_errors,
     batch_scenario,
     open_batch_executor,
+    open_run_recorder,
+    record_runs,
 )
 from twmr_mj.commands.common import (
     UsageError,
@@ -45,6 +48,8 @@ def add_parser(sub: Any) -> None:
     sw.add_argument("--plot", metavar="FILE.png",
                     help="box plot to write (default out/sweep/SCENARIO_sweep.png)")
     add_batch_options(sw)
+    add_record_runs_options(sw, "run = draw x number of controllers + the controller's "
+                                "position in --controllers")
     sw.set_defaults(func=run)
 
 
@@ -80,6 +85,8 @@ def _sweep(args: argparse.Namespace) -> int:
     tasks = sweep.prepare_tasks(bases, draws)
     plot = output_file(args.plot, "sweep", f"{bases[controllers[0]]['name']}_sweep.png",
                        "--plot")
+    recorder = open_run_recorder(args, len(tasks), f"sweep_{bases[controllers[0]]['name']}",
+                                 "sweep")
     with open_batch_executor(args) as handle:
         bar = batch.ProgressLine(f"sweep {args.scenario}", len(tasks), quiet=args.quiet)
         bar.log(f"sweep {args.scenario}: {args.draws} draws x {len(controllers)} controllers "
@@ -105,4 +112,5 @@ def _sweep(args: argparse.Namespace) -> int:
         say_default(plot.parent, "--plot FILE.png")
     plot.parent.mkdir(parents=True, exist_ok=True)
     print(f"wrote {sweep.box_plot(result, plot)}", file=sys.stderr)
+    record_runs(recorder, tasks)
     return 0
