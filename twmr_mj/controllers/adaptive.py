@@ -160,7 +160,43 @@ _ADAPT_DOC = """
             (0 < k_min_ratio <= 1 <= k_max_ratio)."""
 
 
-class ABSMC(BSMC):
+class _Adaptive(_SlidingLoop):
+    """What ABSMC and ABFSMC share: the adaptation state ``_ad`` (set by the subclass, which
+    holds its slot), its reset, and the step's gain update before the surfaces. ``_GAINS``
+    names the two attributes that hold the gains in use."""
+
+    __slots__ = ()
+    _GAINS: tuple[str, str]
+    _ad: _Adaptation
+
+    @property
+    def adaptation(self) -> _Adaptation:
+        """The adaptation state (gains, bounds, rates)."""
+        return self._ad
+
+    def reset(self) -> None:
+        """Forget all history; the gains return to K0."""
+        super().reset()
+        if hasattr(self, "_ad"):
+            self._ad.reset()
+            self._publish()
+
+    def _publish(self) -> None:
+        setattr(self, self._GAINS[0], self._ad.k_v)
+        setattr(self, self._GAINS[1], self._ad.k_w)
+
+    def _adapt(self, v_c: float, w_c: float, v: float, w: float) -> _Adaptation:
+        """K_n from the last step's surfaces (growth held while saturated), published, then
+        this step's surfaces, pended for the next step; returns the adaptation."""
+        ad = self._ad
+        ad.commit(self.dt, self._saturated)  # before _surface consumes the flag
+        self._publish()
+        self._surface(v_c, w_c, v, w)
+        ad.pend(self.s1, self.s2)
+        return ad
+
+
+class ABSMC(_Adaptive, BSMC):
     """BSMC (eq 4.31) with Plestan-adapted switching gains k_v(t), k_w(t) (module docstring).
 
     Args:
@@ -178,6 +214,7 @@ class ABSMC(BSMC):
     """
 
     __slots__ = ("_ad",)
+    _GAINS = ("k_v", "k_w")
 
     def __init__(
         self, beta_v: float, beta_w: float, k_v: float, k_w: float, alpha: float, dt: float,
@@ -189,27 +226,11 @@ class ABSMC(BSMC):
         self._ad = _Adaptation(self.k_v, self.k_w, gamma_v, gamma_w, eps_v, eps_w,
                                k_min_ratio, k_max_ratio)
 
-    @property
-    def adaptation(self) -> _Adaptation:
-        """The adaptation state (gains, bounds, rates)."""
-        return self._ad
-
-    def reset(self) -> None:
-        """Forget all history; the gains return to K0."""
-        super().reset()
-        if hasattr(self, "_ad"):
-            self._ad.reset()
-            self.k_v, self.k_w = self._ad.k_v, self._ad.k_w
-
     def torque(
         self, v_c: float, w_c: float, v_c_dot: float, w_c_dot: float, v: float, w: float,
     ) -> tuple[float, float]:
         """One control step (arguments and result as :meth:`BSMC.torque`) with K_n."""
-        ad = self._ad
-        ad.commit(self.dt, self._saturated)  # before _surface consumes the flag
-        self.k_v, self.k_w = ad.k_v, ad.k_w
-        self._surface(v_c, w_c, v, w)
-        ad.pend(self.s1, self.s2)
+        ad = self._adapt(v_c, w_c, v, w)
         alpha = self.alpha
         return self._torque(
             v_c_dot, w_c_dot,
@@ -217,7 +238,7 @@ class ABSMC(BSMC):
         )
 
 
-class ABFSMC(_SlidingLoop):
+class ABFSMC(_Adaptive):
     """BFSMC (eq 4.42) with Plestan-adapted fuzzy output gains k_u_v(t), k_u_w(t).
 
     u_i = K_i(t) FLC_i(k_s s_i, k_sdot s_i_dot) with ``FuzzySlidingTerm(k_s, k_sdot, 1)``:
@@ -237,6 +258,7 @@ class ABFSMC(_SlidingLoop):
     """
 
     __slots__ = ("_ad", "_f1", "_f2", "k_u_v", "k_u_w")
+    _GAINS = ("k_u_v", "k_u_w")
 
     def __init__(
         self, beta_v: float, beta_w: float, k_s_v: float, k_sdot_v: float, k_u_v: float,
@@ -253,27 +275,11 @@ class ABFSMC(_SlidingLoop):
         self._ad = _Adaptation(self.k_u_v, self.k_u_w, gamma_v, gamma_w, eps_v, eps_w,
                                k_min_ratio, k_max_ratio)
 
-    @property
-    def adaptation(self) -> _Adaptation:
-        """The adaptation state (gains, bounds, rates)."""
-        return self._ad
-
-    def reset(self) -> None:
-        """Forget all history; the gains return to K0."""
-        super().reset()
-        if hasattr(self, "_ad"):
-            self._ad.reset()
-            self.k_u_v, self.k_u_w = self._ad.k_v, self._ad.k_w
-
     def torque(
         self, v_c: float, w_c: float, v_c_dot: float, w_c_dot: float, v: float, w: float,
     ) -> tuple[float, float]:
         """One control step (arguments and result as :meth:`BSMC.torque`), eq 4.42 with K_n."""
-        ad = self._ad
-        ad.commit(self.dt, self._saturated)
-        self.k_u_v, self.k_u_w = ad.k_v, ad.k_w
-        self._surface(v_c, w_c, v, w)
-        ad.pend(self.s1, self.s2)
+        ad = self._adapt(v_c, w_c, v, w)
         return self._torque(
             v_c_dot, w_c_dot,
             ad.k_v * self._f1(self.s1, self.s1_dot), ad.k_w * self._f2(self.s2, self.s2_dot),
