@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from process_groups import group_gone, kill_group
 
 from twmr_mj import scenario
 from twmr_mj.tuning import gains, tune
@@ -96,7 +97,7 @@ def _run(cwd: Path, *extra: str, kill: str | None = None, kill_after: float | No
     try:
         if kill_after is None:
             proc.wait(timeout=60)
-            assert _group_gone(proc.pid, 10.0), "a tuner's workers outlived it"
+            assert group_gone(proc.pid, 10.0), "a tuner's workers outlived it"
             out, err = proc.communicate(timeout=30)
             return proc.returncode, out, err
         assert proc.stderr is not None
@@ -110,31 +111,12 @@ def _run(cwd: Path, *extra: str, kill: str | None = None, kill_after: float | No
         time.sleep(kill_after)
         os.kill(proc.pid, signal.SIGKILL)  # the tuner alone, as the OOM killer would
         proc.wait(timeout=30)
-        assert _group_gone(proc.pid, 10.0), "the killed tuner's workers outlived it"
+        assert group_gone(proc.pid, 10.0), "the killed tuner's workers outlived it"
         out, err = proc.communicate(timeout=30)
         return proc.returncode, out, "".join(lines) + err
     finally:
-        _kill_group(proc.pid)
+        kill_group(proc.pid)
         proc.wait(timeout=10)
-
-
-def _group_gone(pgid: int, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            os.killpg(pgid, 0)
-        except ProcessLookupError:
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def _kill_group(pgid: int) -> None:
-    """SIGKILL what is left of a child's session (its pool worker, the forkserver)."""
-    try:
-        os.killpg(pgid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
 
 
 def _config() -> tune.TuneConfig:
@@ -208,9 +190,9 @@ def test_a_second_tune_on_the_same_checkpoint_is_refused(
         assert proc.poll() is None  # the first one runs on
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-        assert _group_gone(proc.pid, 10.0)
+        assert group_gone(proc.pid, 10.0)
     finally:
-        _kill_group(proc.pid)
+        kill_group(proc.pid)
         proc.wait(timeout=10)
         proc.communicate(timeout=10)
     ck = tmp_path / "t_bfsmc.checkpoint.json"

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from process_groups import group_gone
 
 from twmr_mj import cli, loop, scenario
 from twmr_mj.scenario import ScenarioError
@@ -376,19 +377,6 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _group_gone(pgid: int, timeout: float) -> bool:
-    """True once no process is left in the group (the forkserver exits soon after its
-    parent, when it sees its pipe close)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            os.killpg(pgid, 0)
-        except ProcessLookupError:
-            return True
-        time.sleep(0.05)
-    return False
-
-
 @pytest.mark.slow
 def test_ctrl_c_stops_a_tune_cleanly_and_resume_finishes_it(tmp_path: Path) -> None:
     out = tmp_path / "s_bfsmc.toml"
@@ -412,7 +400,7 @@ def test_ctrl_c_stops_a_tune_cleanly_and_resume_finishes_it(tmp_path: Path) -> N
     assert "Traceback" not in err and "--resume" in err and "interrupted" in err
     done = json.loads(ck.read_text())["pso"]["iteration"]
     assert 1 <= done < 40
-    assert _group_gone(proc.pid, 10.0), "a process of the tune outlived it"
+    assert group_gone(proc.pid, 10.0), "a process of the tune outlived it"
     resumed = subprocess.run([*argv, "--resume", "--json"], cwd=tmp_path, env=_env(),
                              capture_output=True, text=True, timeout=300, check=True)
     straight = subprocess.run([*argv, "--out", str(tmp_path / "x.toml"), "--json"],
