@@ -46,28 +46,23 @@ SWEEP_TARGET = 180 / (2000 * 30_000 * 5.3e-6 / 2)
 """The 1,000-draw spiral sweep (2,000 runs of 30 s) in 180 s: 1.13x its 159 s floor."""
 
 
-def bare_mj_step(steps: int) -> float:
-    """Seconds per mj_step on one MjData (robot driven at a constant voltage)."""
-    plant = Plant()
-    plant.data.ctrl[:] = (6.0, 5.0)
-    mujoco.mj_step(plant.model, plant.data, 100)
-    t0 = time.perf_counter()
-    for _ in range(steps // 100):
-        mujoco.mj_step(plant.model, plant.data, 100)
-    return (time.perf_counter() - t0) / (steps // 100 * 100)
-
-
-def bare_batch_step(nsim: int, steps: int, nthread: int) -> float:
-    """Seconds per robot-step of Batch.step(nstep=1) called once per step (no control)."""
-    plant = Plant()
-    b = Batch(plant.model, nsim, nthread, persistent=True)
-    b.bind("qpos")[:] = plant.data.qpos
+def bare_batch_step(nsim: int, steps: int, nthread: int,
+                    plants: Sequence[Plant] = ()) -> tuple[float, float]:
+    """(wall, CPU) seconds per robot-step of Batch.step(nstep=1) called once per step (no
+    control), simulation i on ``plants[i % len(plants)]``'s model when given (the runs' own
+    models: the engine's floor once the physics is batched), else on the nominal plant."""
+    base = plants[0] if plants else Plant()
+    b = Batch(base.model, nsim, nthread, persistent=True)
+    if plants:
+        b.set_models([plants[i % len(plants)].model for i in range(nsim)])
+    b.bind("qpos")[:] = base.data.qpos
     b.bind("ctrl")[:] = (6.0, 5.0)
     b.forward()
-    t0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         b.step(nstep=1)
-    return (time.perf_counter() - t0) / (steps * nsim)
+    n = steps * nsim
+    return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
 
 
 def engine(nsim: int, duration: float, nthread: int) -> float:
@@ -150,21 +145,6 @@ def _mj_cpu(plants: Sequence[Plant] = (), steps: int = 20_000) -> tuple[float, f
     return wall / n, cpu / n
 
 
-def _batch_cpu(plants: Sequence[Plant], nsim: int = 128, steps: int = 500) -> float:
-    """CPU seconds per robot-step of bare ``Batch.step`` (no control) over nsim simulations,
-    simulation i on ``plants[i % len(plants)]``'s model: what MuJoCo's batch costs on the
-    runs' own models, the engine's floor once the physics is batched."""
-    b = Batch(plants[0].model, nsim, 1, persistent=True)
-    b.set_models([plants[i % len(plants)].model for i in range(nsim)])
-    b.bind("qpos")[:] = plants[0].data.qpos
-    b.bind("ctrl")[:] = (6.0, 5.0)
-    b.step(nstep=100)
-    c0 = time.process_time()
-    for _ in range(steps):
-        b.step(nstep=1)
-    return (time.process_time() - c0) / (steps * nsim)
-
-
 def _drawn_plants(bases: Any, n_draws: int, seed: int, sample: int = 20) -> list[Plant]:
     """The MuJoCo plants of the first ``sample`` of a sweep's draws, built as the loop builds
     them (drawn parameters, timestep, wheel friction): the sweep's own physics floor."""
@@ -233,7 +213,7 @@ def end_to_end(phases: Sequence[str], workers: int = 2) -> None:
     drawn = _drawn_plants(bases, 1000, 0)
     if any(f"sweep-{e}" in phases for e in ("batch", "pool")):
         nominal, drawn_cost = _mj_cpu()[1], _mj_cpu(drawn)[1]
-        batched = _batch_cpu(drawn)
+        batched = bare_batch_step(128, 500, 1, drawn)[1]
         print(f"  sweep floor: mj_step on 20 of its drawn plants {drawn_cost * 1e6:.2f} us CPU, "
               f"nominal plant {nominal * 1e6:.2f} us ({drawn_cost / nominal:.2f}x); bare "
               f"Batch.step of 128 on the drawn plants {batched * 1e6:.2f} us "
@@ -269,13 +249,13 @@ def main() -> None:
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f}")
     steps = round(args.duration / 0.001)
-    mj = bare_mj_step(20_000)
+    mj = _mj_cpu()[0]
     print(f"bare mj_step: {mj * 1e6:.2f} us/step = {1 / mj:,.0f} robot-steps/s "
           f"(nthread = {args.nthread}, {args.duration} s runs of the circle, BFSMC + EKF)")
     print(f"{'nsim':>5} {'engine steps/s':>15} {'Batch.step steps/s':>19} {'engine/Batch':>13} "
           f"{'engine cost / mj_step':>22} {'Batch.step cost / mj_step':>26}")
     for n in args.nsim:
-        bs = bare_batch_step(n, max(200, steps // 4), args.nthread)
+        bs = bare_batch_step(n, max(200, steps // 4), args.nthread)[0]
         en = engine(n, args.duration, args.nthread)
         print(f"{n:>5} {1 / en:>15,.0f} {1 / bs:>19,.0f} {en / bs:>13.2f} {en / mj:>22.2f} "
               f"{bs / mj:>26.2f}")
