@@ -136,9 +136,9 @@ class MeasurementStream:
         hit = np.empty(count, dtype=bool)
         done = 0
         while done < count:
-            if self._block is None or self._pos >= len(self._rows):
+            if self._pos >= len(self._rows):
                 self._refill()
-            assert self._block is not None
+            assert self._block is not None  # set by the first _refill
             b_noise, b_lost, b_hit = self._block
             m = min(count - done, len(self._rows) - self._pos)
             sl = slice(self._pos, self._pos + m)

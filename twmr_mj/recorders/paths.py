@@ -68,8 +68,7 @@ def check_output(path: str | os.PathLike[str], *, force: bool, flag: str,
                               "stays until the new recording is complete)")
     part = partial_path(p)
     if part.exists() and _is_claimed(part):
-        raise OutputPathError(f"{where}: another process is recording to this path now "
-                              f"({part.name} is locked); wait for it or choose another path")
+        raise _busy(where, part)
     if part.exists() and not force:
         raise OutputPathError(f"{where}: {part.name} exists (a recording cut off by a killed "
                               "run?); recover it with `twmr-mj replay --recover`, remove it, or "
@@ -108,14 +107,17 @@ def claim(partial: Path, where: str) -> BinaryIO:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
-        raise OutputPathError(f"{where}: another process is recording to this path now "
-                              f"({partial.name} is locked); wait for it or choose another "
-                              "path") from None
+        raise _busy(where, partial) from None
     except BaseException:
         os.close(fd)
         raise
     os.ftruncate(fd, 0)
     return os.fdopen(fd, "wb")
+
+
+def _busy(where: str, partial: Path) -> OutputPathError:
+    return OutputPathError(f"{where}: another process is recording to this path now "
+                           f"({partial.name} is locked); wait for it or choose another path")
 
 
 def _is_claimed(partial: Path) -> bool:
