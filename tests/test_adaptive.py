@@ -115,6 +115,9 @@ def test_controllers_apply_the_law_to_their_own_surface_within_bounds(cls: str) 
         v_c, w_c = 0.3 * math.sin(n * 3e-3), 0.8 * math.cos(n * 2e-3)
         tau = ctl.torque(v_c, w_c, 0.0, 0.0, v, w)
         ks.append((ctl.adaptation.k_v, ctl.adaptation.k_w))
+        # the gains in use are published on the controller, each channel on its own name
+        published = (ctl.k_v, ctl.k_w) if isinstance(ctl, ABSMC) else (ctl.k_u_v, ctl.k_u_w)
+        assert published == ks[-1], n
         ss.append((ctl.s1, ctl.s2, ctl.s1_dot, ctl.s2_dot))
         us.append((ctl.u1, ctl.u2))
         v += DT * 0.5 * (tau[0] + tau[1]) + rng.normal(0, 0.002)  # a crude, noisy plant
