@@ -545,7 +545,7 @@ def test_cli_replay_bad_recordings(tmp_path: Path) -> None:
     (tmp_path / "bad.mcap").write_bytes(bytes(bad))
     to = ("--to", "out.rrd")
     assert_user_error(cli("replay", "torn.mcap", *to, cwd=tmp_path), "truncated", "--recover")
-    assert_user_error(cli("replay", "torn.rrd", *to, cwd=tmp_path), "cannot read the .rrd")
+    assert_user_error(cli("replay", "torn.rrd", *to, cwd=tmp_path), "cut off", "--recover")
     assert_user_error(cli("replay", "junk.mcap", *to, cwd=tmp_path), "not an .rrd or .mcap")
     assert_user_error(cli("replay", "empty.rrd", *to, cwd=tmp_path), "empty")
     assert_user_error(cli("replay", "missing.mcap", *to, cwd=tmp_path), "no such file")

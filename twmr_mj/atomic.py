@@ -4,7 +4,8 @@ A reader (or a second run, or a user's editor) sees either the old file or the c
 one, never half of it: the content goes to a temporary file in the target's own folder (a
 rename is atomic only within one file system), is flushed to disk (``os.fsync``), then renamed
 over the target with ``os.replace``. On any error the temporary file is removed and the target
-is untouched; the exception propagates unchanged, so each caller keeps its own messages.
+is untouched; the exception propagates unchanged (an ``OSError`` of a failed write gets the
+target as its ``filename``), so each caller keeps its own messages.
 
 ``commit`` is the last step alone, for files written over time (the recorders'
 ``<name>.partial``, ``twmr_mj.recorders.paths``).
@@ -42,9 +43,11 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(name, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(name)
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(target)  # a failed write() names no file: the target's name
         raise
     return target
 

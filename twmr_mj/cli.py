@@ -3,12 +3,16 @@
 Each command is a module of ``twmr_mj.commands`` (its options and the calls into the library);
 this module assembles the parser and handles the errors every command shares. Errors a user
 can fix (bad arguments, bad files, unphysical parameters) end in one line on stderr and exit
-code 2, without a traceback and without writing anything.
+code 2, without a traceback and without writing anything. An output that cannot be written
+while a command runs (a full disk, a file size limit, a quota) ends in one line and exit
+code 1: a recording says what its ``.partial`` keeps (``RecordingWriteError``); any other file
+is named with the system's reason.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import sys
@@ -19,6 +23,7 @@ from typing import NoReturn
 from twmr_mj.commands import COMMANDS
 from twmr_mj.commands.common import UsageError
 from twmr_mj.params import ParameterError
+from twmr_mj.recorders.paths import RecordingWriteError
 from twmr_mj.robot import RobotFileError
 from twmr_mj.scenario import ScenarioError
 from twmr_mj.scenario_schema import ScenarioWarning
@@ -69,6 +74,11 @@ def _one_line_warning(message: Warning | str, category: type[Warning], filename:
         sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
 
 
+_DISK_FULL = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
+"""Write errors of a full disk, a file size limit (RLIMIT_FSIZE; Python ignores SIGXFSZ, so
+the write fails instead of the process dying) and a quota."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -82,6 +92,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, ParameterError, ScenarioError, RobotFileError) as exc:
         print(f"twmr-mj: error: {exc}", file=sys.stderr)
         return 2
+    except RecordingWriteError as exc:
+        print(f"twmr-mj: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        if exc.errno not in _DISK_FULL:
+            raise
+        where = f"writing {exc.filename}" if exc.filename else "writing an output"
+        print(f"twmr-mj: error: {where}: {exc.strerror}; nothing was replaced (outputs are "
+              "written whole or not at all)", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("twmr-mj: interrupted", file=sys.stderr)
         return 130

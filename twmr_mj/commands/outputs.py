@@ -145,11 +145,23 @@ class Outputs:
             self.rerun.log_markdown(path, text)
 
     def finish(self) -> None:
+        """Close every recording; each complete one is renamed into place. A recording that
+        could not be written whole does not stop the others from closing: the first error is
+        raised after all are closed (``RecordingWriteError``)."""
+        from twmr_mj.recorders.paths import RecordingWriteError
+
+        failed: Exception | None = None
         for sink, path in ((self.rerun, self.args.save), (self.mcap, self.args.record)):
             if sink is not None:
-                sink.close(complete=True)
+                try:
+                    sink.close(complete=True)
+                except RecordingWriteError as exc:
+                    failed = failed or exc
+                    continue
                 if path:
                     print(f"wrote {path}", file=sys.stderr)
+        if failed is not None:
+            raise failed
 
     def linger(self) -> None:
         """After the runs: keep ``--serve`` / ``--foxglove`` up for ``--serve-wait`` seconds

@@ -11,8 +11,9 @@ from twmr_mj.commands.outputs import add_recording_options, check_serve_flags, p
 
 DESCRIPTION = """\
 Open a recording written by --save (.rrd) or --record (.mcap) in the rerun viewer, serve it
-headless, or convert an .mcap to .rrd (--to). A torn .mcap (a killed run's .partial) is read
-up to its last complete chunk with --recover."""
+headless, or convert an .mcap to .rrd (--to). A torn file (a killed run's .partial, or one
+cut short by a full disk) is read with --recover: an .mcap up to its last complete chunk, an
+.rrd up to its last whole message."""
 
 
 def add_parser(sub: Any) -> None:
@@ -22,7 +23,8 @@ def add_parser(sub: Any) -> None:
         help="open a recording (.rrd or .mcap) in the viewer, or convert it to .rrd")
     rep.add_argument("file", help="an .rrd or .mcap recording (the kind is read from the file)")
     rep.add_argument("--recover", action="store_true",
-                     help="read a truncated MCAP (a run that was killed) up to the cut")
+                     help="read a truncated .mcap or .rrd (a killed run, a full disk) up to "
+                          "the cut")
     add_recording_options(rep, replay=True)
     rep.set_defaults(func=run)
 

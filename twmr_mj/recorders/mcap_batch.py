@@ -13,6 +13,15 @@ Schemas and channels go in the data section before any chunk (MCAP allows either
 chunk holds messages only and every flush is self-contained: a reader that stops at a torn
 chunk has every earlier chunk whole.
 
+A write that fails (a full disk, a file size limit: any ``OSError``) leaves the file usable:
+the writer remembers the end of the last record group written whole (``good``: the header and
+schemas, a metadata record, a chunk with its message indexes), writes nothing more to the data
+section, and ``finish`` cuts the file back to that point (``os.ftruncate``) and tries to write
+the summary behind it. Either that fits and the file is a finished MCAP of the chunks before
+the failure, or it is cut back again and the file is those chunks without a summary, which a
+non-seeking reader (``twmr-mj replay --recover``) reads whole. The statistics and indexes count
+only what was written whole.
+
 Record layouts (the MCAP specification): Message, opcode 0x05: channel_id u16, sequence u32,
 log_time u64, publish_time u64, data; Chunk 0x06; Message Index 0x07: channel_id u16, then
 (log_time u64, offset u64) pairs behind a u32 byte length. A Message record is itself a
@@ -108,7 +117,9 @@ class BatchWriter:
     interval) is ever in flight. Every other call waits for it too and then writes in order.
 
     Args:
-        stream: a binary file open for writing (not closed here).
+        stream: a binary file open for writing, seekable (not closed here); unbuffered
+            (``buffering=0``) or in memory, so that after a failed write no bytes wait in a
+            buffer (``finish`` cuts the file back; see the module docstring).
         level: zstd compression level of the chunks.
         background: compress and write chunks on a background thread (False: in the call).
     """
@@ -131,6 +142,14 @@ class BatchWriter:
         self._chunks = 0
         self._start_time: int | None = None
         self._end_time = 0
+        self.failed: OSError | None = None
+        """The first write error (None: every write went through)."""
+        self.good = 0
+        """Bytes of the file that are whole records (the end of the last record group)."""
+        self.good_time: int | None = None
+        """Log time [ns] of the last message in the file's whole chunks (None: none yet)."""
+        self._good_crc = 0
+        self._stopped = False  # a write failed: nothing more goes out until finish cuts back
 
     # ---- low level -------------------------------------------------------------------------
     def _wait(self) -> None:
@@ -140,12 +159,34 @@ class BatchWriter:
             pending.result()
 
     def _write(self, data: bytes) -> int:
-        """Append to the data section; returns the offset written at."""
+        """Append to the data section; returns the offset written at.
+
+        Raises:
+            OSError: this write failed, or an earlier one did (nothing more is written then).
+        """
+        if self._stopped:
+            assert self.failed is not None
+            raise self.failed
         at = self._pos
-        self._out.write(data)
+        view = memoryview(data)
+        try:
+            while view:  # an unbuffered file may take part of it (a disk that just filled)
+                n = self._out.write(view)
+                view = view[n if n is not None else len(view):]
+        except OSError as exc:
+            self._fail(exc)
+            raise
         self._crc = zlib.crc32(data, self._crc)
         self._pos += len(data)
         return at
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = self.failed or exc
+        self._stopped = True
+
+    def _whole(self) -> None:
+        """What is written so far is whole records: the point ``finish`` cuts back to."""
+        self.good, self._good_crc = self._pos, self._crc
 
     @staticmethod
     def _record(record: Header | Schema | Channel | Metadata | Chunk | DataEnd | Message
@@ -161,13 +202,15 @@ class BatchWriter:
         self._wait()
         self._write(MAGIC)
         self._write(self._record(Header(profile=profile, library=library)))
+        self._whole()
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         """A schema record; returns its id (1, 2, ...)."""
         self._wait()
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
-        self._schemas.append(schema)
         self._write(self._record(schema))
+        self._schemas.append(schema)
+        self._whole()
         return schema.id
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
@@ -175,8 +218,9 @@ class BatchWriter:
         self._wait()
         channel = Channel(id=len(self._channels) + 1, topic=topic,
                           message_encoding=message_encoding, schema_id=schema_id, metadata={})
-        self._channels.append(channel)
         self._write(self._record(channel))
+        self._channels.append(channel)
+        self._whole()
         return channel.id
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -185,6 +229,7 @@ class BatchWriter:
         rec = self._record(Metadata(name=name, metadata=data))
         at = self._write(rec)
         self._metadata_indexes.append(MetadataIndex(offset=at, length=len(rec), name=name))
+        self._whole()
 
     def add_message(self, channel: int, log_time: int, data: bytes) -> None:
         """One message, as a chunk of its own (for the rare ones: the scene)."""
@@ -225,14 +270,7 @@ class BatchWriter:
         background, where numpy's boolean indexing runs without the GIL) and its Message
         Index records ((log time, offset) pairs per channel), written and flushed to the OS in
         the background; returns the number of messages."""
-        count = 0
-        for channel, pairs in indexes.items():
-            self._counts[channel] += pairs.shape[0]
-            count += pairs.shape[0]
-        self._chunks += 1
-        self._messages += count
-        self._start_time = start if self._start_time is None else min(self._start_time, start)
-        self._end_time = max(self._end_time, end)
+        count = sum(pairs.shape[0] for pairs in indexes.values())
         self._wait()
         if self._pool is None:
             self._write_chunk(records, indexes, start, end)
@@ -258,7 +296,16 @@ class BatchWriter:
             index += struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, channel, 16 * m)
             index += pairs.tobytes()
         self._write(bytes(index))
-        self._out.flush()
+        self._flush_out()
+        # counted once written whole (a chunk that failed is in no index or statistic)
+        for channel, pairs in indexes.items():
+            self._counts[channel] += pairs.shape[0]
+            self._messages += pairs.shape[0]
+        self._chunks += 1
+        self._start_time = start if self._start_time is None else min(self._start_time, start)
+        self._end_time = max(self._end_time, end)
+        self._whole()
+        self.good_time = end
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_at,
             chunk_length=len(chunk), message_index_offsets=index_offsets,
@@ -269,17 +316,55 @@ class BatchWriter:
         """Hand everything written to the OS (survives the process's death, not the OS's);
         a chunk is flushed by itself once written."""
         self._wait()
-        self._out.flush()
+        self._flush_out()
+
+    def _flush_out(self) -> None:
+        if self._stopped:
+            assert self.failed is not None
+            raise self.failed
+        try:
+            self._out.flush()
+        except OSError as exc:
+            self._fail(exc)
+            raise
 
     # ---- the end -----------------------------------------------------------------------------
-    def finish(self) -> None:
+    def finish(self) -> bool:
         """Data end (with the data section's CRC), the summary, the footer, the magic; the
-        background thread ends."""
+        background thread ends.
+
+        After a failed write (``failed``), the file is first cut back to its whole records
+        (``good``); if the summary does not fit either, it is cut back again (see the module
+        docstring). Never raises for a write error: ``failed`` holds it.
+
+        Returns:
+            True if the file is a finished MCAP (summary and footer written), False if it ends
+            after its last whole chunk (readable by a non-seeking reader).
+        """
         try:
             self._wait()
+        except OSError:
+            pass  # kept in self.failed
         finally:
             if self._pool is not None:
                 self._pool.shutdown(wait=True)
+        if self._stopped:
+            self._cut_back()
+        try:
+            self._finish_summary()
+        except OSError:  # kept in self.failed
+            self._cut_back()
+            return False
+        return True
+
+    def _cut_back(self) -> None:
+        """The file cut to its whole records; the next write goes at ``good``."""
+        self._out.truncate(self.good)
+        self._out.seek(self.good)
+        self._pos, self._crc = self.good, self._good_crc
+        self._stopped = False  # the summary may be written behind it
+
+    def _finish_summary(self) -> None:
         self._write(self._record(DataEnd(data_section_crc=self._crc)))
         summary_start = self._pos
         b = RecordBuilder()
@@ -313,5 +398,5 @@ class BatchWriter:
         footer = RecordBuilder()
         Footer(summary_start=summary_start, summary_offset_start=offset_start,
                summary_crc=crc).write(footer)
-        self._out.write(summary + footer.end() + MAGIC)
-        self._out.flush()
+        self._write(summary + footer.end() + MAGIC)
+        self._flush_out()

@@ -16,6 +16,10 @@ candidates). A process killed mid-run (SIGKILL) therefore loses at most the rows
 chunk and the chunk in flight: less than one second of simulation. The file is
 written as ``<name>.partial`` and renamed onto ``<name>`` at the end (see ``paths``), so the torn
 file of a killed run is the ``.partial``; ``mcap``'s ``NonSeekingReader`` reads it up to the cut.
+A write that fails (a full disk, a file size limit) stops the run with one
+``RecordingWriteError`` naming the file, the error and the time the file holds; the
+``.partial`` is cut back to its whole chunks (``mcap_batch``) and stays, readable by
+``twmr-mj replay --recover``, and the target is untouched.
 Memory stays flat: the writer keeps one chunk index entry per flush (a few dozen bytes) and
 nothing else that grows with the run.
 """
@@ -33,7 +37,13 @@ import numpy as np
 
 from twmr_mj.frames import FRAME_FIELDS
 from twmr_mj.recorders.mcap_batch import BatchWriter, Rows, Stream
-from twmr_mj.recorders.paths import check_output, claim, commit, partial_path
+from twmr_mj.recorders.paths import (
+    RecordingWriteError,
+    check_output,
+    claim,
+    commit,
+    partial_path,
+)
 from twmr_mj.recorders.topics import (
     CHANNELS,
     ENCODING,
@@ -110,7 +120,8 @@ class McapFile:
         self.flush_every = float(flush_every)
         # claimed now (an exclusive lock: paths.claim), so that a second writer of this path
         # is refused before its run starts
-        self._file: IO[bytes] | None = claim(self.partial, f"{flag} {path}")
+        self.flag = flag
+        self._file: IO[bytes] | None = claim(self.partial, f"{flag} {path}", buffered=False)
         self._writer: BatchWriter | None = None
         self._schemas: dict[str, int] = {}
         self.closed = False
@@ -133,6 +144,22 @@ class McapFile:
     def channel(self, name: str, schema: str) -> int:
         return self.writer.register_channel(name, ENCODING, self._schemas[schema])
 
+    @property
+    def failed(self) -> bool:
+        """A write to the file failed (nothing more is written; see ``write_error``)."""
+        return self._writer is not None and self._writer.failed is not None
+
+    def write_error(self, exc: OSError) -> RecordingWriteError:
+        """The one-line error for a failed write: the file, why, and what it holds."""
+        w = self._writer
+        held = (f"the run up to t = {w.good_time / 1e9:.3f} s" if w is not None
+                and w.good_time is not None else "no frames yet")
+        why = exc.strerror or str(exc)
+        return RecordingWriteError(
+            f"{self.flag} {self.path}: writing the recording failed ({why}); the run stopped. "
+            f"{self.partial.name} keeps {held} (`twmr-mj replay --recover {self.partial}` "
+            f"reads it); {self.path.name} is untouched")
+
     def flush(self) -> None:
         """Write the open chunk and hand everything to the OS (survives SIGKILL, not power)."""
         if self._writer is not None:
@@ -143,6 +170,10 @@ class McapFile:
 
         An incomplete recording (the run raised) stays at ``.partial``, finished and readable,
         and the target is left as it was. Idempotent.
+
+        Raises:
+            RecordingWriteError: (``complete`` only) a write failed, now or during the run;
+                the ``.partial`` holds the whole chunks written before it.
         """
         if self.closed:
             return
@@ -153,13 +184,16 @@ class McapFile:
             self._file.close()
             self._file = None
             return
+        w = self._writer
         try:
-            self._writer.finish()
-            if complete:  # renamed while the lock is held: no second writer in between
-                commit(self.partial, self.path)
+            w.finish()
+            if complete and w.failed is None:  # renamed while the lock is held: no second
+                commit(self.partial, self.path)  # writer in between
         finally:
             self._file.close()
             self._file = None
+        if complete and w.failed is not None:
+            raise self.write_error(w.failed)
 
 
 class McapRecorder:
@@ -189,6 +223,12 @@ class McapRecorder:
 
     # ---- Recorder protocol -------------------------------------------------------------------
     def open(self, scenario: Scenario, plant: Plant) -> None:
+        try:
+            self._open(scenario, plant)
+        except OSError as exc:
+            raise self.file.write_error(exc) from None
+
+    def _open(self, scenario: Scenario, plant: Plant) -> None:
         f = self.file
         p = self.prefix
         w = f.writer
@@ -216,7 +256,10 @@ class McapRecorder:
         self._n = n = n + 1
         if n >= self._check_at:  # the clocks every CHECK_EVERY frames, not each one
             if frame[0] >= self._next_flush or time.perf_counter() - self._wall > FLUSH_WALL:
-                self._drain()  # the chunk goes to the OS by itself (mcap_batch, in background)
+                try:  # the chunk goes to the OS by itself (mcap_batch, in background)
+                    self._drain()
+                except OSError as exc:
+                    raise self.file.write_error(exc) from None
                 self._next_flush = frame[0] + self.file.flush_every
                 self._wall = time.perf_counter()
                 self._check_at = CHECK_EVERY
@@ -225,17 +268,25 @@ class McapRecorder:
 
     def close(self, result: RunResult | None) -> None:
         try:
-            if self.file._writer is not None and not self.file.closed:
-                self._drain()
-                if result is not None:
-                    self.file.writer.add_metadata(RESULT_METADATA, {
-                        "prefix": self.prefix, "frames": str(self.frames),
-                        "messages": str(self.messages),
-                        "summary": json.dumps(_json_safe(result.summary()))})
-                self.file.flush()
+            if self.file._writer is not None and not self.file.closed and not self.file.failed:
+                try:
+                    self._write_result(result)
+                except OSError as exc:
+                    if result is not None:  # a run that raised keeps its own error
+                        raise self.file.write_error(exc) from None
         finally:
             if self._owns:
                 self.file.close(complete=result is not None)
+
+    def _write_result(self, result: RunResult | None) -> None:
+        """The frames still buffered, and the result's metadata (a run that ended)."""
+        self._drain()
+        if result is not None:
+            self.file.writer.add_metadata(RESULT_METADATA, {
+                "prefix": self.prefix, "frames": str(self.frames),
+                "messages": str(self.messages),
+                "summary": json.dumps(_json_safe(result.summary()))})
+        self.file.flush()
 
     # ---- writing -----------------------------------------------------------------------------
     def _drain(self) -> None:

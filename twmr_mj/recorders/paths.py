@@ -28,6 +28,11 @@ class OutputPathError(ValueError):
     """An output path that cannot be written: one line naming the flag, the path and why."""
 
 
+class RecordingWriteError(OSError):
+    """A recording whose file could not be written during the run (a full disk, a file size
+    limit): one line naming the flag, the path, why, and what the ``.partial`` keeps."""
+
+
 def partial_path(path: Path) -> Path:
     """Where the recording is written until it is complete."""
     return path.with_name(path.name + ".partial")
@@ -88,12 +93,32 @@ def _probe_writable(folder: Path, where: str) -> None:
     os.unlink(name)
 
 
-def claim(partial: Path, where: str) -> BinaryIO:
+def why_write_failed(path: Path) -> str:
+    """A guess at why a file another thread wrote (rerun's) is short: the disk full, or the
+    process's file size limit reached; else the error rerun printed."""
+    import resource
+
+    with contextlib.suppress(OSError):
+        st = os.statvfs(path.parent)
+        if st.f_bavail * st.f_frsize < 1 << 20:
+            return "the disk is full"
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    with contextlib.suppress(OSError):
+        if soft != resource.RLIM_INFINITY and path.stat().st_size >= soft - (1 << 20):
+            return f"the file size limit of {soft} bytes was reached (ulimit -f)"
+    return "see rerun's error above"
+
+
+def claim(partial: Path, where: str, *, buffered: bool = True) -> BinaryIO:
     """Open ``partial`` for writing, locked against a second writer (``flock``, exclusive):
     two runs given the same output path (both with ``--force``, started together) would
     otherwise write one file in turns. The lock is taken before the file is emptied, so the
     loser leaves the winner's bytes alone; it is released when the file is closed (or the
     process dies: a killed run's ``.partial`` is not locked).
+
+    Args:
+        buffered: a buffered file (False: the raw file, each write a system call, so that a
+            failed write leaves no bytes in a buffer to be written later).
 
     Returns:
         The open file, empty, positioned at 0 (keep it open while the recording is written;
@@ -112,7 +137,7 @@ def claim(partial: Path, where: str) -> BinaryIO:
         os.close(fd)
         raise
     os.ftruncate(fd, 0)
-    return os.fdopen(fd, "wb")
+    return os.fdopen(fd, "wb") if buffered else os.fdopen(fd, "wb", buffering=0)
 
 
 def _busy(where: str, partial: Path) -> OutputPathError:

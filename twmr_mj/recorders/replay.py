@@ -22,6 +22,7 @@ import io
 import json
 import math
 import struct
+import tempfile
 import warnings
 import zlib
 from dataclasses import dataclass, field
@@ -50,6 +51,7 @@ from mcap.records import (
 )
 from mcap.stream_reader import get_chunk_data_stream
 
+from twmr_mj.recorders import rrd_file
 from twmr_mj.recorders.mcap_sink import (
     FRAME_SCHEMA,
     RESULT_METADATA,
@@ -448,6 +450,8 @@ class Replay:
     """Run prefixes when the recording is one of ours (the blueprint), else None."""
     mcap: McapContents | None = None
     description: str = ""
+    chunks: list[Any] | None = field(default=None, repr=False)
+    """An .rrd's chunks, read when it was opened (a torn one: up to its last whole message)."""
 
     def send(self, session: RerunSession, *, rate: float = DISPLAY_RATE) -> int:
         """Log the recording into ``session``; returns the frames (ours) or chunks sent."""
@@ -462,9 +466,7 @@ class Replay:
             except (ValueError, RuntimeError) as exc:
                 raise RecordingError(f"{self.path}: {exc}") from None
         else:
-            from rerun.chunk import RrdReader
-
-            chunks = list(RrdReader(self.path).stream().to_chunks())
+            chunks = self.chunks if self.chunks is not None else _read_rrd(self.path)
         session.stream.send_chunks(chunks)
         return len(chunks)
 
@@ -486,24 +488,43 @@ def open_recording(path: str | Path, *, recover: bool = False) -> Replay:
                 + ((f" (recovered up to the damage: {contents.damaged})" if contents.damaged
                     else " (recovered from a truncated file)") if contents.torn else ""))
         return Replay(p, kind, runs, contents, desc)
-    from rerun.chunk import RrdReader
-
+    torn = ""
     try:
-        with warnings.catch_warnings():  # "no footer/manifest": said below if it matters
-            warnings.simplefilter("ignore")
-            reader = RrdReader(p)
-        if not reader.recordings():
-            raise RecordingError(f"{p}: the .rrd holds no recording")
-        paths: set[str] = set()
-        rows = 0
-        for chunk in reader.stream().to_chunks():
-            paths.add(chunk.entity_path)
-            rows += chunk.num_rows
+        chunks = _read_rrd(p)
     except (RuntimeError, ValueError) as exc:
         if isinstance(exc, RecordingError):
             raise
-        raise RecordingError(f"{p}: cannot read the .rrd ({_first_line(exc)})") from None
-    return Replay(p, kind, _our_runs(paths), None, f"rrd, {rows} rows")
+        with p.open("rb") as f:
+            keep, count = rrd_file.whole_messages(f)
+            size = f.seek(0, 2)
+        if keep == size or count == 0:  # nothing cut off: damaged, not torn
+            raise RecordingError(f"{p}: cannot read the .rrd ({_first_line(exc)})") from None
+        if not recover:
+            raise RecordingError(f"{p}: the .rrd is cut off after {keep} of {size} bytes (a "
+                                 "killed run's .partial?); --recover reads its "
+                                 f"{count} whole messages") from None
+        with tempfile.TemporaryDirectory(prefix="twmr-mj-recover-") as tmp, \
+                p.open("rb") as f:
+            cut = Path(tmp) / "whole.rrd"
+            cut.write_bytes(f.read(keep))
+            chunks = _read_rrd(cut)
+        torn = f" (recovered from a cut file: {count} whole messages, {keep} of {size} bytes)"
+    paths = {c.entity_path for c in chunks}
+    rows = sum(c.num_rows for c in chunks)
+    return Replay(p, kind, _our_runs(paths), None, f"rrd, {rows} rows{torn}", chunks)
+
+
+def _read_rrd(p: Path) -> list[Any]:
+    """Every chunk of an .rrd (raises RecordingError if it holds no recording; rerun's own
+    RuntimeError/ValueError for a file it cannot read)."""
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():  # "no footer/manifest" (a cut file): said by the caller
+        warnings.simplefilter("ignore")
+        reader = RrdReader(p)
+        if not reader.recordings():
+            raise RecordingError(f"{p}: the .rrd holds no recording")
+        return list(reader.stream().to_chunks())
 
 
 def _our_runs(paths: set[str]) -> tuple[str, ...] | None:

@@ -56,13 +56,15 @@ import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 from twmr_mj.frames import FRAME_INDEX
-from twmr_mj.recorders import geometry
+from twmr_mj.recorders import geometry, rrd_file
 from twmr_mj.recorders.paths import (
     OutputPathError,
+    RecordingWriteError,
     check_output,
     claim,
     commit,
     partial_path,
+    why_write_failed,
 )
 
 if TYPE_CHECKING:
@@ -201,7 +203,13 @@ class RerunSession:
     def close(self, complete: bool = True) -> None:
         """Flush everything; rename the ``.rrd`` into place if ``complete``. Idempotent.
 
-        The server (``serve``) keeps running until ``shutdown``.
+        The server (``serve``) keeps running until ``shutdown``. A ``.partial`` that rerun
+        could not finish (a write failed on its thread: a full disk, a file size limit; rerun
+        says so on stderr) is cut back to its whole messages (``rrd_file``), readable, and kept
+        as ``.partial``; the target is untouched.
+
+        Raises:
+            RecordingWriteError: (``complete`` only) the ``.rrd`` was not written whole.
         """
         if self.closed:
             return
@@ -211,11 +219,24 @@ class RerunSession:
         except RuntimeError:  # a viewer that went away (window closed): the file still counts
             pass
         self.stream.disconnect()
-        if complete and self.partial is not None and self.path is not None:
+        torn, kept = False, 0
+        if self.partial is not None and not _finished_soon(self.partial):
+            torn, kept = True, rrd_file.cut_to_whole_messages(self.partial)
+        if complete and not torn and self.partial is not None and self.path is not None:
             commit(self.partial, self.path)
         if self._claim is not None:  # the lock goes after the rename: no writer in between
             self._claim.close()
             self._claim = None
+        if complete and torn:
+            raise self._write_error(kept)
+
+    def _write_error(self, kept: int) -> RecordingWriteError:
+        assert self.partial is not None and self.path is not None
+        return RecordingWriteError(
+            f"--save {self.path}: rerun could not write the whole recording "
+            f"({why_write_failed(self.partial)}); {self.partial.name} keeps its first {kept} "
+            f"messages, whole (`twmr-mj replay {self.partial}` reads them); {self.path.name} "
+            "is untouched")
 
     def serve_for(self, seconds: float | None) -> None:
         """Keep serving for ``seconds`` (None: until Ctrl-C or the server exits)."""
@@ -319,6 +340,18 @@ def _spawn_viewer() -> str:
     finally:
         log.close()
     return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+def _finished_soon(path: Path, wait: float = 2.0) -> bool:
+    """True once rerun's file sink has finished ``path`` (its footer written); waits up to
+    ``wait`` seconds for it (the sink's thread has ended by ``disconnect``, measured; the wait
+    is a guard, paid only by a file that is torn)."""
+    end = time.monotonic() + wait
+    while not rrd_file.is_finished(path):
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.05)
+    return True
 
 
 def _display() -> str:
