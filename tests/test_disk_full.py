@@ -111,7 +111,7 @@ def test_a_full_disk_mid_chunk_leaves_a_finished_file_of_the_whole_chunks(
     summary = make_reader(io.BytesIO(out.getvalue())).get_summary()
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == len(times)  # the failed chunk is not counted
-    assert len(summary.chunk_indexes) == len(times)
+    assert len(summary.chunk_indexes) == summary.statistics.chunk_count == len(times)
     assert summary.statistics.message_end_time == times[-1]
 
 
