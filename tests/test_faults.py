@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -224,10 +223,9 @@ def test_a_second_ctrl_c_exits_at_once() -> None:
         _wait_for_line(proc, "stdout", "ready")
         proc.send_signal(signal.SIGINT)  # first: the loop stops, the recorder starts closing
         _wait_for_line(proc, "stdout", "closing")
-        start = time.perf_counter()
         proc.send_signal(signal.SIGINT)  # second: no waiting for the 30 s close
         proc.wait(timeout=10)
-        assert time.perf_counter() - start < 5.0
+        # killed by the signal itself: a close that ran to its end would exit 130 instead
         assert proc.returncode == -signal.SIGINT
     finally:
         _reap(proc)

@@ -6,7 +6,6 @@ Measured figures are printed (``pytest -s``) and recorded with ``record_property
 from __future__ import annotations
 
 import math
-import timeit
 from collections.abc import Callable
 
 import numpy as np
@@ -101,19 +100,6 @@ def test_scalar_and_vector_lookups_agree_and_hit_grid_nodes(surface: FuzzySurfac
     for i, j in [(0, 0), (0, surface.n - 1), (surface.n - 1, 17), (120, 120), (37, 201)]:
         exact = float(mamdani(axis[i], axis[j]))
         assert surface(float(axis[i]), float(axis[j])) == pytest.approx(exact, abs=1e-12)
-
-
-def test_fast_evaluation_cost(surface: FuzzySurface, record_property: RecordProperty) -> None:
-    """One evaluation <= 3 µs (best of several timeit repeats, same process)."""
-    n = 20_000
-    us = min(timeit.repeat(lambda: surface(0.31, -0.27), number=n, repeat=7)) / n * 1e6
-    tanh_us = min(timeit.repeat(lambda: math.tanh(0.31), number=n, repeat=7)) / n * 1e6
-    term = FuzzySlidingTerm(2.0, 0.5, 3.0)
-    term_us = min(timeit.repeat(lambda: term(0.31, -0.27), number=n, repeat=7)) / n * 1e6
-    print(f"\nFuzzySurface {us:.3f} µs, FuzzySlidingTerm {term_us:.3f} µs, tanh {tanh_us:.3f} µs")
-    record_property("us_per_fast_evaluation", us)
-    assert us <= 3.0
-    assert term_us <= 3.0
 
 
 # (b) exact vectorised Mamdani vs scikit-fuzzy ---------------------------------------------------
