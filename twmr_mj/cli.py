@@ -95,20 +95,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RecordingWriteError as exc:
         print(f"twmr-mj: error: {exc}", file=sys.stderr)
         return 1
-    except OSError as exc:
-        if exc.errno not in _DISK_FULL:
-            raise
-        where = f"writing {exc.filename}" if exc.filename else "writing an output"
-        print(f"twmr-mj: error: {where}: {exc.strerror}; nothing was replaced (outputs are "
-              "written whole or not at all)", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("twmr-mj: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # e.g. `twmr-mj validate | head`: the reader left, stop quietly
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except OSError as exc:  # after BrokenPipeError, an OSError too
+        if exc.errno not in _DISK_FULL:
+            raise
+        where = f"writing {exc.filename}" if exc.filename else "writing an output"
+        print(f"twmr-mj: error: {where}: {exc.strerror}; that file was not replaced (each "
+              "output is written whole or not at all)", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("twmr-mj: interrupted", file=sys.stderr)
+        return 130
     return code
 
 
