@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import datetime
 import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -177,3 +178,21 @@ def test_raised_by_is_the_ratio_of_the_means() -> None:
         "+62.5 % (BFSMC).")
     with pytest.raises(ValueError, match="no experiment"):
         summary.raised_by(doc, "square", ["shove"])
+
+
+def test_reproduce_readme_writes_the_study_blocks_it_has(tmp_path: Path) -> None:
+    """``reproduce --readme`` rewrites the blocks made from its study beside its table (only
+    the ones the README has), from the study.json it wrote."""
+    from twmr_mj.commands.reproduce import _study_blocks
+
+    doc = json.loads((ROOT / "reproduce" / "study" / "study.json").read_text(encoding="utf-8"))
+    doc["runs"] = 10
+    study = tmp_path / "study.json"
+    study.write_text(json.dumps(doc), encoding="utf-8")
+    readme = tmp_path / "README.md"
+    readme.write_text("a\n<!-- study-runs:begin -->\nOLD\n<!-- study-runs:end -->\nb\n",
+                      encoding="utf-8")
+    _study_blocks(readme, study)
+    text = readme.read_text(encoding="utf-8")
+    assert readme_block.read_block(text, "study-runs") == summary.run_time(doc)
+    assert text.startswith("a\n") and text.endswith("\nb\n") and "10 study runs" in text

@@ -74,23 +74,15 @@ def _study() -> dict:
     return json.loads(STUDY_JSON.read_text(encoding="utf-8"))
 
 
-def study_answer() -> str:
-    """The verdict table, from the committed study (reproduce/study/study.json)."""
-    from twmr_mj.study import summary
+def _study_block(name: str) -> Callable[[], str]:
+    """A block made from the committed study (reproduce/study/study.json), as
+    ``reproduce --readme`` writes it (``twmr_mj.study.summary.readme_blocks``)."""
+    def make() -> str:
+        from twmr_mj.study import summary
 
-    return summary.answer_table(_study())
+        return summary.readme_blocks(_study())[name]
 
-
-def study_runs() -> str:
-    from twmr_mj.study import summary
-
-    return summary.run_time(_study()) + " (`reproduce/study/study.json`)"
-
-
-def slip_shove() -> str:
-    from twmr_mj.study import summary
-
-    return summary.raised_by(_study(), "square", ["square_slip", "square_shove"])
+    return make
 
 
 def ekf_reacquire() -> str:
@@ -226,9 +218,12 @@ def compare_verdicts(stdout: str) -> str:
 
 
 BLOCKS = (
-    Block("study-answer", "python tools/readme_blocks.py --write study-answer", study_answer),
-    Block("study-runs", "python tools/readme_blocks.py --write study-runs", study_runs),
-    Block("slip-shove", "python tools/readme_blocks.py --write slip-shove", slip_shove),
+    Block("study-answer", "python tools/readme_blocks.py --write study-answer",
+          _study_block("study-answer")),
+    Block("study-runs", "python tools/readme_blocks.py --write study-runs",
+          _study_block("study-runs")),
+    Block("slip-shove", "python tools/readme_blocks.py --write slip-shove",
+          _study_block("slip-shove")),
     Block("ekf-reacquire", "python tools/readme_blocks.py --write ekf-reacquire", ekf_reacquire),
     Block("pure-pursuit", "python tools/readme_blocks.py --write pure-pursuit", pure_pursuit),
     Block("times", "python tools/bench_commands.py single", adapter=verbatim),

@@ -81,6 +81,22 @@ def run(args: argparse.Namespace) -> int:
                                       quiet=args.quiet)
     if readme is not None:
         reproduce.update_readme(readme, table)
+        _study_blocks(readme, out / "study" / "study.json")
     print(table)
     print(f"wrote {path} in {time.perf_counter() - start:.0f} s", file=sys.stderr)
     return 0
+
+
+def _study_blocks(readme: Path, study_json: Path) -> None:
+    """The README's blocks made from the study (``twmr_mj.study.summary.README_BLOCKS``:
+    the verdict table, the run count and time, the slip and shove), each one the README has."""
+    import json
+
+    from twmr_mj import readme_block
+    from twmr_mj.study import summary
+
+    text = readme.read_text(encoding="utf-8")
+    made = summary.readme_blocks(json.loads(study_json.read_text(encoding="utf-8")))
+    for name in summary.README_BLOCKS:
+        if readme_block.read_block(text, name) is not None:
+            readme_block.replace_block(readme, name, made[name])

@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["answer_table", "raised_by", "run_time"]
+__all__ = ["README_BLOCKS", "answer_table", "raised_by", "readme_blocks", "run_time"]
 
 ROWS = (
     ("iae", "tracking error, whole run (IAE)"),
@@ -106,3 +106,14 @@ def run_time(doc: Mapping[str, Any]) -> str:
     runs, elapsed = int(doc["runs"]), float(doc["elapsed_s"])
     return (f"{runs:,} study runs in {elapsed / 60:.1f} min ({runs / elapsed:.2f} runs/s) at "
             f"--seed {doc['seed']}, on {doc.get('runner', 'the runner recorded')}.")
+
+
+README_BLOCKS = ("study-answer", "study-runs", "slip-shove")
+"""The README blocks made from a study document (``reproduce --readme`` writes them with its
+table; ``tools/readme_blocks.py`` makes them from ``reproduce/study/study.json``)."""
+
+
+def readme_blocks(doc: Mapping[str, Any]) -> dict[str, str]:
+    """The content of each of :data:`README_BLOCKS`, from ``doc``."""
+    return {"study-answer": answer_table(doc), "study-runs": run_time(doc),
+            "slip-shove": raised_by(doc, "square", ["square_slip", "square_shove"])}
