@@ -26,6 +26,7 @@ finished run to a callback (progress bars).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import math
 import multiprocessing
 import os
@@ -33,6 +34,7 @@ import resource
 import signal
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -170,8 +172,9 @@ def run_task(task: RunTask) -> RunOutcome:
     _fixed_mmap_threshold()
     t0 = time.perf_counter()
     sc = from_dict(task.scenario, f"<task {task.tag!r}>")
+    adder = _progress_adder()
     try:
-        result = loop.run(sc, plant_params=task.plant_params, progress=_run_progress())
+        result = loop.run(sc, plant_params=task.plant_params, progress=_run_progress(adder))
         reason = ""
         t_stop = sc.duration
     except loop.RunInterrupted:
@@ -182,6 +185,9 @@ def run_task(task: RunTask) -> RunOutcome:
         result = exc.result
         reason = exc.reason
         t_stop = exc.t
+    finally:
+        if isinstance(adder, _DaskEvents):
+            adder.flush()
     return RunOutcome(
         metrics=dict(result.metrics), completed=result.completed, t_stop=float(t_stop),
         duration=sc.duration, max_error_bound=sc.max_error, reason=reason, tag=task.tag,
@@ -200,8 +206,12 @@ def run_chunk(tasks: Sequence[RunTask]) -> list[RunOutcome]:
     from twmr_mj import lockstep
 
     _fixed_mmap_threshold()
-    out: list[RunOutcome] = lockstep.run_tasks(
-        list(tasks), nthread=1, on_progress=None if _RUNS_DONE is None else _add_runs)
+    adder = _progress_adder()
+    try:
+        out: list[RunOutcome] = lockstep.run_tasks(list(tasks), nthread=1, on_progress=adder)
+    finally:
+        if isinstance(adder, _DaskEvents):
+            adder.flush()
     return out
 
 
@@ -219,19 +229,100 @@ def _add_runs(runs: float) -> None:
             counter.value += runs
 
 
-def _run_progress() -> Callable[[float], None] | None:
-    """``loop.run``'s progress callback for a scalar run in a pool worker: the fraction done
-    added to the shared count as it grows (None when there is no count)."""
-    if _RUNS_DONE is None:
+def _run_progress(adder: Callable[[float], None] | None) -> Callable[[float], None] | None:
+    """``loop.run``'s progress callback for a scalar run in a worker: the fraction done
+    given to ``adder`` (:func:`_progress_adder`) as it grows (None without an adder)."""
+    if adder is None:
         return None
     last = [0.0]
 
     def progress(fraction: float) -> None:
         if fraction > last[0]:
-            _add_runs(fraction - last[0])
+            adder(fraction - last[0])
             last[0] = fraction
 
     return progress
+
+
+# ---- progress from Dask workers ------------------------------------------------------------
+# A Dask worker shares no memory with the client, so its runs' progress travels as Dask
+# events: the worker sends the runs' worth of work done since its last event at most every
+# PROGRESS_EVENT_PERIOD seconds (Worker.log_event, one small message through the scheduler);
+# the client subscribes to the handle's own topic (Client.subscribe_topic) and adds them up in
+# ExecutorHandle.runs_done, which map_outcomes polls as it polls a process pool's shared count.
+# The topic travels with each task (_reporting), so two clients of one cluster do not mix.
+
+PROGRESS_EVENT_PERIOD = 0.5
+"""Seconds between two progress events of one task on a Dask worker (the last is sent when
+the task ends)."""
+
+_TASK = threading.local()
+"""On a Dask worker thread: ``topic``, the progress topic of the task it runs (None else)."""
+
+
+def _reporting(fn: Callable[[T], R], topic: str, item: T) -> R:
+    """``fn(item)`` on a Dask worker, its progress sent as events under ``topic``."""
+    _TASK.topic = topic
+    try:
+        return fn(item)
+    finally:
+        _TASK.topic = None
+
+
+class _DaskEvents:
+    """A progress adder on a Dask worker: sums runs' worth of work and sends the sum as an
+    event under ``topic`` every :data:`PROGRESS_EVENT_PERIOD` seconds (``flush``: now)."""
+
+    def __init__(self, worker: Any, topic: str) -> None:
+        self.worker, self.topic = worker, topic
+        self.pending = 0.0
+        self.sent_at = time.monotonic()
+
+    def __call__(self, runs: float) -> None:
+        self.pending += runs
+        if time.monotonic() - self.sent_at >= PROGRESS_EVENT_PERIOD:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending > 0:
+            self.worker.log_event(self.topic, self.pending)
+            self.pending = 0.0
+        self.sent_at = time.monotonic()
+
+
+def _progress_adder() -> Callable[[float], None] | None:
+    """Where this worker's runs report their work: a process pool's shared count, a Dask
+    task's events, or nowhere (None: this process, or an executor without progress)."""
+    if _RUNS_DONE is not None:
+        return _add_runs
+    topic = getattr(_TASK, "topic", None)
+    if topic is None:
+        return None
+    from distributed import get_worker
+
+    try:
+        return _DaskEvents(get_worker(), topic)
+    except ValueError:  # pragma: no cover - _reporting runs only on a worker
+        return None
+
+
+class EventCount:
+    """The client's sum of its Dask workers' progress events (``value``, runs' worth of work
+    done), fed by ``Client.subscribe_topic`` on the scheduler's event stream."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._value = 0.0
+
+    def add(self, event: tuple[float, Any]) -> None:
+        """A ``(timestamp, runs)`` event as the client's event handler receives it."""
+        with self._lock:
+            self._value += float(event[1])
+
+    @property
+    def value(self) -> float:
+        with self._lock:
+            return self._value
 
 
 def check_engine(engine: str) -> str:
@@ -304,8 +395,9 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
                  max_chunk: int = MAX_CHUNK,
                  on_progress: Callable[[float], None] | None = None) -> list[RunOutcome]:
     """:func:`_map_outcomes`; with ``on_progress``, also called about 5 times a second from
-    a thread with the runs' worth of work done so far (whole and partial runs, from the
-    pool's shared count: :attr:`ExecutorHandle.runs_done`; on Dask nothing is called), so a
+    a thread with the runs' worth of work done so far (whole and partial runs, from
+    :attr:`ExecutorHandle.runs_done`: a process pool's shared count, or on Dask the sum of
+    the workers' progress events, which arrive up to :data:`PROGRESS_EVENT_PERIOD` late), so a
     progress bar moves inside the chunks of the batch engine."""
     counter = handle.runs_done if isinstance(handle, ExecutorHandle) else None
     if on_progress is None or counter is None:
@@ -504,8 +596,11 @@ class ExecutorHandle:
     _client: Any = None
     _respawn: Callable[[], cf.Executor] | None = None
     runs_done: Any = None
-    """The workers' shared count of runs' worth of work done (a process pool's
-    ``multiprocessing.Value``; None on Dask): ``map_outcomes(on_progress=...)`` reads it."""
+    """The workers' count of runs' worth of work done (a process pool's shared
+    ``multiprocessing.Value``; on Dask an :class:`EventCount` fed by the workers' events):
+    ``map_outcomes(on_progress=...)`` reads its ``value``."""
+    progress_topic: str | None = None
+    """On Dask: the event topic this handle's tasks report their progress under."""
 
     @property
     def can_renew(self) -> bool:
@@ -601,8 +696,11 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
             raise BatchError(f"--scheduler {scheduler}: cannot reach the scheduler "
                              f"({msg})") from None
         n = sum(client.nthreads().values()) or 1
+        topic = f"twmr-mj-progress-{client.id}"
+        count = EventCount()
+        client.subscribe_topic(topic, count.add)
         return ExecutorHandle(client.get_executor(pure=False), n, f"dask {scheduler} ({n} "
-                              "worker threads)", client)
+                              "worker threads)", client, runs_done=count, progress_topic=topic)
     n = check_workers(workers)
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch", "twmr_mj.lockstep"])
@@ -671,6 +769,8 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
     executor = handle.executor if isinstance(handle, ExecutorHandle) else handle
     workers = handle.workers if isinstance(handle, ExecutorHandle) else default_workers()
     limit = window if window is not None else max(8, 4 * workers)
+    if isinstance(handle, ExecutorHandle) and handle.progress_topic is not None:
+        fn = functools.partial(_reporting, fn, handle.progress_topic)  # progress as events
     it = iter(enumerate(items))
     results: dict[int, R] = {}
     pending: dict[cf.Future[R], tuple[int, T]] = {}
