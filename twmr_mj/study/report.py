@@ -21,7 +21,7 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar, cast
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 from twmr_mj import atomic, plots
 from twmr_mj.study import experiments as exps
@@ -39,6 +39,9 @@ from twmr_mj.study.core import (
     failure,
 )
 from twmr_mj.study.stats import BETTER, NO_DIFFERENCE
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["json_safe", "write_report"]
 
@@ -241,53 +244,111 @@ def forest_plot(result: StudyResult, path: Path) -> Path | None:
     return plots.save(fig, path, dpi=120)
 
 
+PARETO_PANELS = ((True, "with pose noise (the experiment's sensors, EKF)"),
+                 (False, "without pose noise"))
+"""(noisy, the panel's title): one panel each, side by side (their error levels differ by
+several times, so one shared axis would squeeze both)."""
+
+
+def _pareto_title(result: StudyResult, experiment: str, pts: Sequence[Any]) -> str:
+    """What ran: the experiment's title, the scaled gains and factors, the draws per point,
+    the seed and the outer loop."""
+    try:
+        title = exps.get(experiment).title or experiment
+    except (KeyError, ValueError):
+        title = experiment
+    factors = sorted({p.factor for p in pts})
+    n_noisy = max((p.n for p in pts if p.noisy), default=0)
+    n_quiet = max((p.n for p in pts if not p.noisy), default=0)
+    gains = "; ".join(f"{STYLE[c]['label']} {', '.join(PARETO_GAINS[c])}" for c in CONTROLLERS)
+    return (f"{title} ({experiment}): steady state against chattering, switching gains scaled "
+            f"x{factors[0]:g} to x{factors[-1]:g} (x1 = tuned; {gains})\n"
+            f"each point the mean over {n_noisy} draws with noise, {n_quiet} without, "
+            f"seed {result.config.seed}, shared outer loop; a point with failed runs is "
+            "marked, not ranked")
+
+
 @_styled
 def pareto_plot(result: StudyResult, experiment: str, path: Path) -> Path | None:
-    """Steady-state IAE against chattering as the switching gains are scaled."""
+    """:func:`pareto_figure` saved to ``path`` (None: the study has no such points)."""
+    fig = pareto_figure(result, experiment)
+    return None if fig is None else plots.save(fig, path, dpi=120)
+
+
+def pareto_figure(result: StudyResult, experiment: str) -> Figure | None:
+    """Steady-state IAE against the chattering index as the switching gains are scaled, per
+    controller in its colour, marker and line style (``plots.CONTROLLER_STYLE``), one panel
+    with the experiment's pose noise and one without; the tuned gains (x1) drawn larger, the
+    end factors labelled. A point where some of its runs failed (stopped, saturated most of
+    the run or off the path: the study's failure rule) is a mean over the others only: it is
+    drawn hollow in red with "k/n failed" and left off the controller's line, so it is not
+    read as a trade-off; a factor whose runs all failed is listed under the panel. Log axes:
+    steady-state IAE [m s] (eq C.2 over the second half of the run), chattering index
+    [N m/s] (the torques' total variation per second)."""
     pts = [p for p in result.pareto if p.experiment == experiment]
     if not pts:
         return None
     ss_key = "ss_iae" if "ss_iae" in result.metrics else "iae"
     ch_key = "ss_chattering" if "ss_chattering" in result.metrics else "chattering"
-    fig, ax = plots.subplots(figsize=(6.4, 4.8))
-    lost: list[str] = []
-    for c in CONTROLLERS:
-        st = STYLE[c]
-        for noisy in (True, False):
+    panels = [(noisy, words) for noisy, words in PARETO_PANELS
+              if any(p.noisy == noisy for p in pts)]
+    fig, axes = plots.subplots(1, len(panels), figsize=(5.4 * len(panels) + 0.6, 5.0),
+                               squeeze=False, layout="constrained")
+    ends = (min(p.factor for p in pts), max(p.factor for p in pts))
+    any_failed = [False]
+    for ax, (noisy, words) in zip(axes[0], panels, strict=True):
+        lost: list[str] = []
+        for c in CONTROLLERS:
+            st = STYLE[c]
             row = sorted((p for p in pts if p.controller == c and p.noisy == noisy),
                          key=lambda p: p.factor)
-            lost += [f"{st['label']} x{p.factor:g} ({'noise' if noisy else 'no noise'})"
-                     for p in row if not (math.isfinite(p.ss_iae) and
-                                          math.isfinite(p.chattering))]
-            row = [p for p in row if math.isfinite(p.ss_iae) and math.isfinite(p.chattering)]
-            if not row:
-                continue
-            gains = " and ".join(PARETO_GAINS[c])
-            ax.plot([p.chattering for p in row], [p.ss_iae for p in row],
-                    linestyle=st["linestyle"], marker=st["marker"], color=st["color"],
-                    mfc=st["color"] if noisy else "white", ms=6, lw=1.4 if noisy else 1.0,
-                    alpha=1.0 if noisy else 0.8,
-                    label=f"{st['label']} ({gains} scaled), "
-                          f"{'pose noise' if noisy else 'no pose noise'}")
-            for p in row:
-                fails = f" ({p.failed}/{p.n} failed)" if p.failed else ""
-                ax.annotate(f"x{p.factor:g}{fails}", (p.chattering, p.ss_iae), fontsize=7,
-                            xytext=(4, 3), textcoords="offset points", color=st["color"])
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel(f"chattering index {ch_key} [N m/s]")
-    ax.set_ylabel(f"steady-state IAE {ss_key} [m s]")
-    n_noisy = max((p.n for p in pts if p.noisy), default=0)
-    n_quiet = max((p.n for p in pts if not p.noisy), default=0)
-    ax.set_title(f"{experiment}: switching gains scaled (x1 = tuned)\nmean over the runs that "
-                 f"did not fail of {n_noisy} draws with noise, {n_quiet} without", fontsize=10)
-    if lost:
-        ax.text(0.01, 0.01, "every run failed, not shown: " + ", ".join(lost),
-                transform=ax.transAxes, fontsize=7, color="crimson", va="bottom", wrap=True)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return plots.save(fig, path, dpi=120)
+            shown = [p for p in row if math.isfinite(p.ss_iae) and math.isfinite(p.chattering)]
+            lost += [f"{st['label']} x{p.factor:g}" for p in row if p not in shown]
+            ok = [p for p in shown if not p.failed]
+            if ok:
+                ax.plot([p.chattering for p in ok], [p.ss_iae for p in ok],
+                        linestyle=st["linestyle"], marker=st["marker"], color=st["color"],
+                        lw=st["lw"], ms=6, alpha=0.9,
+                        label=f"{st['label']} ({' and '.join(PARETO_GAINS[c])} scaled)")
+            for p in shown:
+                if p.factor == 1.0 and not p.failed:
+                    ax.plot(p.chattering, p.ss_iae, st["marker"], color=st["color"], ms=11,
+                            mec="black", mew=1.2, zorder=3)
+                if p.failed:
+                    ax.plot(p.chattering, p.ss_iae, st["marker"], mfc="white", mec="crimson",
+                            mew=1.5, ms=8, zorder=3)
+                    any_failed[0] = True
+                if p.failed or p.factor in ends or p.factor == 1.0:
+                    text = f"x{p.factor:g}" + (f" ({p.failed}/{p.n} failed)" if p.failed else "")
+                    low = p.factor == ends[0] and not p.failed  # below left, clear of the x1 mark
+                    ax.annotate(text, (p.chattering, p.ss_iae), fontsize=8,
+                                xytext=(-4, -11) if low else (5, 4), textcoords="offset points",
+                                ha="right" if low else "left",
+                                color="crimson" if p.failed else st["color"])
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.margins(x=0.1, y=0.1)
+        ax.set_xlabel(f"chattering index {ch_key} [N m/s]")
+        ax.set_ylabel(f"steady-state IAE {ss_key} [m s]")
+        ax.set_title(words, fontsize=10)
+        if lost:  # in the panel's title: off the data, and it cannot be missed
+            ax.set_title(f"{words}\nevery run failed, not shown: {', '.join(lost)}",
+                         fontsize=10, color="crimson")
+    from matplotlib.lines import Line2D
+
+    seen: dict[str, Any] = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    seen["x1: the tuned gains (large, black edge)"] = Line2D(
+        [], [], linestyle="none", marker="o", ms=10, mfc="lightgrey", mec="black", mew=1.2)
+    if any_failed[0]:
+        seen["some runs failed: mean of the rest, not ranked"] = Line2D(
+            [], [], linestyle="none", marker="o", ms=8, mfc="white", mec="crimson", mew=1.5)
+    fig.legend(list(seen.values()), list(seen), loc="outside lower center",
+               ncol=2, frameon=False, fontsize=9)
+    fig.suptitle(_pareto_title(result, experiment, pts), fontsize=10)
+    return fig
 
 
 # ---- the report -----------------------------------------------------------------------------
