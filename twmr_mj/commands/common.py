@@ -188,7 +188,10 @@ def add_search_option(p: argparse.ArgumentParser) -> None:
 
 
 def add_run_options(p: argparse.ArgumentParser, with_controller: bool = True) -> None:
-    p.add_argument("scenario", help="a name from scenarios/ or a path to a scenario file")
+    # nargs="?" only so that `--plot NAME` with no scenario after it can give NAME back to the
+    # scenario (resolve_plot); a missing scenario is still an error there
+    p.add_argument("scenario", nargs="?",
+                   help="a name from scenarios/ or a path to a scenario file (required)")
     if with_controller:
         p.add_argument("--controller", type=controller_arg,
                        help="bsmc, bfsmc, pi, an installed plug-in (twmr-mj list "
@@ -310,3 +313,49 @@ def json_safe(value: Any) -> Any:
 
 def dumps(doc: Any) -> str:
     return json.dumps(json_safe(doc), indent=2, allow_nan=False)
+
+
+def add_plot_options(p: argparse.ArgumentParser, command: str, what: str) -> None:
+    """``--plot [DIR]`` and ``--plot-dir DIR``; read them back with :func:`resolve_plot`.
+
+    ``--plot`` takes an optional folder (as it always did), which would make argparse eat a
+    scenario name written right after a bare ``--plot`` (``scenario --plot circle``); when
+    that leaves the command without a scenario, the value is the scenario and the figures go
+    to the default folder. ``--plot-dir DIR`` names the folder with no such reading."""
+    p.add_argument("--plot", metavar="DIR", nargs="?", const="",
+                   help=f"write {what} as PNG into out/{command}/ (or DIR); a scenario written "
+                        "right after a bare --plot is the scenario, not DIR (`--plot circle` "
+                        "runs circle)")
+    p.add_argument("--plot-dir", metavar="DIR",
+                   help="write the figures into DIR (implies --plot; never read as a scenario)")
+
+
+def resolve_plot(args: argparse.Namespace, command: str, search: Sequence[str] = ()) -> None:
+    """After parsing: ``args.plot`` is None (no figures), ``""`` (the default folder) or the
+    folder; ``args.scenario`` is set.
+
+    Raises:
+        UsageError: no scenario given (and none to take back from ``--plot``), or both
+            ``--plot DIR`` and ``--plot-dir DIR``.
+    """
+    plot = args.plot
+    if args.plot_dir is not None:
+        if plot and args.scenario is not None:
+            raise UsageError(f"--plot {plot} and --plot-dir {args.plot_dir}: give the folder "
+                             "once (--plot-dir)")
+        if plot:  # `--plot NAME --plot-dir DIR` without a scenario: NAME is the scenario
+            args.scenario = plot
+        args.plot = args.plot_dir
+        plot = None
+    if args.scenario is None:
+        if plot and not Path(plot).is_dir():
+            args.scenario, args.plot = plot, ""
+        else:
+            taken = f" (--plot took {plot} as its folder)" if plot else ""
+            raise UsageError(f"no scenario given{taken}: twmr-mj {command} SCENARIO, a name "
+                             "from `twmr-mj list` or a path to a .toml")
+    elif plot and not Path(plot).exists():
+        if plot in scenario_mod.list_scenarios(search):
+            print(f"twmr-mj: note: --plot {plot}: the figures go into the folder {plot}/ "
+                  f"({plot} is also a scenario's name; --plot-dir DIR names a folder "
+                  "unambiguously)", file=sys.stderr)

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from twmr_mj.commands.common import (
+    add_plot_options,
     add_run_options,
     check_gain_sets,
     controller_arg,
@@ -18,6 +19,7 @@ from twmr_mj.commands.common import (
     load_scenario,
     offset_text,
     output_dir,
+    resolve_plot,
     run_one,
     say_default,
     stop_code,
@@ -49,10 +51,9 @@ def add_parser(sub: Any) -> None:
                       type=controller_arg, metavar="CONTROLLER",
                       help="also run this controller (package.module:Class or a plug-in's "
                            "name); repeatable")
-    cmp_.add_argument("--plot", metavar="DIR", nargs="?", const="",
-                      help="write the runs overlaid (x-y, tracking error, v and omega, wheel "
-                           "torques and voltages with their limits, sliding surfaces) as PNG "
-                           "into DIR (default: out/compare/)")
+    add_plot_options(cmp_, "compare", "the runs overlaid (x-y, tracking error, v and omega, "
+                                      "wheel torques and voltages with their limits, sliding "
+                                      "surfaces)")
     add_recording_options(cmp_)
     cmp_.set_defaults(func=run, controller=None)
 
@@ -64,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     results: dict[str, RunResult] = {}
     stopped = []
     code = 0
+    resolve_plot(args, "compare", args.scenario_dirs)
     controllers = _compare_controllers(args.extra_controllers)
     check_gain_sets(args.set, controllers)
     scenarios = [load_scenario(args, c) for c in controllers]

@@ -7,11 +7,13 @@ import sys
 from typing import Any
 
 from twmr_mj.commands.common import (
+    add_plot_options,
     add_run_options,
     dumps,
     format_metrics,
     load_scenario,
     output_dir,
+    resolve_plot,
     run_one,
     say_default,
     stop_code,
@@ -31,8 +33,7 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("scenario", description=DESCRIPTION,
                        help="run one scenario and print its metrics")
     add_run_options(p)
-    p.add_argument("--plot", metavar="DIR", nargs="?", const="",
-                   help="write the run's figures (PNG) into DIR (default: out/scenario/)")
+    add_plot_options(p, "scenario", "the run's figures")
     add_recording_options(p)
     p.set_defaults(func=run)
 
@@ -40,6 +41,7 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from twmr_mj import plots, run_plots
 
+    resolve_plot(args, "scenario", args.scenario_dirs)
     sc = load_scenario(args)
     plot_dir = output_dir(args.plot, "scenario", "--plot") if args.plot is not None else None
     outputs = Outputs.open(args, [sc], [""])
