@@ -35,7 +35,35 @@ def open_batch_executor(args: argparse.Namespace) -> Any:
 
     if args.scheduler is None:
         batch.check_workers(args.workers)
-    return batch.open_executor(args.workers, args.scheduler)
+    handle = batch.open_executor(args.workers, args.scheduler)
+    compile_note(args)
+    return handle
+
+
+def kernels_cached() -> bool:
+    """Whether numba's cache of the batch engine's kernels is beside them (``cache=True``
+    writes ``kernels.*.nbi`` into ``twmr_mj/lockstep/__pycache__``, or into numba's user cache
+    folder when that is read-only, which this does not look at)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.find_spec("twmr_mj.lockstep.kernels")
+    if spec is None or spec.origin is None:  # pragma: no cover - always installed
+        return True
+    return any((Path(spec.origin).parent / "__pycache__").glob("kernels.*.nbi"))
+
+
+def compile_note(args: argparse.Namespace) -> None:
+    """One line on stderr before a batch command's first run after an install: the batch
+    engine compiles its kernels first (the bar says 'starting' meanwhile), so the wait is
+    explained. Not on a Dask cluster (its workers have their own cache), not with --quiet or
+    --engine pool, not when the cache is there."""
+    if (getattr(args, "quiet", False) or getattr(args, "scheduler", None) is not None
+            or getattr(args, "engine", "auto") == "pool" or kernels_cached()):
+        return
+    print("twmr-mj: note: first batch run on this install: the batch engine compiles its "
+          "kernels before the first run (about 15 s on an idle machine, once; later runs "
+          "load them)", file=sys.stderr)
 
 
 def add_batch_options(p: argparse.ArgumentParser) -> None:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from twmr_mj.commands.batching import add_quiet_option
+from twmr_mj.commands.batching import add_quiet_option, compile_note
 from twmr_mj.commands.common import UsageError, output_dir, say_default
 
 DESCRIPTION = """\
@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     overrides = ["duration=4"] if args.quick else []
     if not args.out:
         say_default(out, "--out DIR")
+    compile_note(args)
     start = time.perf_counter()
     path, table = reproduce.reproduce(out, workers=args.workers, n_offsets=offsets,
                                       n_seeds=seeds, seed=args.seed, engine=args.engine,

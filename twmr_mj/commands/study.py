@@ -11,6 +11,7 @@ from twmr_mj import scenario as scenario_mod
 from twmr_mj.commands.batching import (
     add_batch_options_no_duration,
     add_record_runs_options,
+    compile_note,
     open_run_recorder,
     record_runs,
 )
@@ -93,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
                              "write into it")
         recorder = open_run_recorder(args, len(plan.tasks), "study", "study")
         engine = args.engine or "auto"
+        compile_note(args)
         pool = runner.PoolRunner(args.workers, args.scheduler, engine=engine,
                                  quiet=args.quiet)
     except (study.StudyError, BatchError, ValueError) as exc:

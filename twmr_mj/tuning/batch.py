@@ -905,11 +905,20 @@ class ProgressLine:
         self._last = 0.0
         self._done = 0.0
         self._t0 = time.monotonic()
+        self._first: tuple[float, float] | None = None  # (time, done) of the first progress
         self._lock = threading.Lock()
 
     def rate(self, done: float) -> float:
-        """Steps done per second since the bar was made."""
-        dt = time.monotonic() - self._t0
+        """Steps done per second: since the first progress when that was at least
+        :data:`RATE_SPAN` seconds ago and more has been done since (so the start-up, a pool's
+        spawn or the batch engine's first compile, does not drag the estimate for the rest of
+        the work), else since the bar was made."""
+        now = time.monotonic()
+        if self._first is not None:
+            t1, d1 = self._first
+            if now - t1 >= RATE_SPAN and done > d1:
+                return (done - d1) / (now - t1)
+        dt = now - self._t0
         return done / dt if dt > 0 else 0.0
 
     def time_left(self, done: float) -> float:
@@ -927,12 +936,16 @@ class ProgressLine:
             done = max(done, self._done) if self.unit else done
             self._done = done
             now = time.monotonic()
+            if self._first is None and done > 0:
+                self._first = (now, done)
             if not force and done < self.total and now - self._last < 0.1:
                 return
             self._last = now
             frac = min(1.0, done / self.total)
             n = int(30 * frac)
-            if self.unit:
+            if self.unit and done <= 0:
+                count = f"0/{self.total} (starting)"
+            elif self.unit:
                 count = (f"{int(done)}/{self.total} ({self.rate(done):.1f} {self.unit}/s, "
                          f"{format_seconds(self.time_left(done))} left)")
             else:
@@ -960,6 +973,10 @@ class ProgressLine:
                 self.stream.write("\n")
                 self.stream.flush()
                 self._drawn = False
+
+
+RATE_SPAN = 2.0
+"""Seconds of progress after the first before :meth:`ProgressLine.rate` measures from it."""
 
 
 def format_seconds(seconds: float) -> str:
