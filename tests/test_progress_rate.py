@@ -22,6 +22,7 @@ def test_rate_is_measured_from_the_first_progress_once_it_spans_two_seconds(
     assert out.getvalue().endswith("0/30 (starting) \x1b[K")
     clock[0] += 85.0  # 90 s of start-up, then the first run's worth
     bar.update(1, force=True)
+    assert out.getvalue().endswith("1/30 (measuring the rate) \x1b[K")  # not "43 min left"
     assert bar.rate(1) == pytest.approx(1 / 90)  # nothing since the first progress yet
     clock[0] += 1.0
     assert bar.rate(2) == pytest.approx(2 / 91)  # less than RATE_SPAN since it: as before

@@ -921,6 +921,15 @@ class ProgressLine:
         dt = now - self._t0
         return done / dt if dt > 0 else 0.0
 
+    def _measuring(self, now: float) -> bool:
+        """After a start-up longer than :data:`STARTUP` (a compile, a cluster's workers), the
+        rate since the bar was made would mislead until :meth:`rate` can measure from the
+        first progress: the bar says so instead of a number."""
+        if self._first is None:
+            return False
+        t1 = self._first[0]
+        return t1 - self._t0 > STARTUP and now - t1 < RATE_SPAN
+
     def time_left(self, done: float) -> float:
         """Seconds to the end at the rate so far (nan before anything is done)."""
         rate = self.rate(done)
@@ -945,6 +954,8 @@ class ProgressLine:
             n = int(30 * frac)
             if self.unit and done <= 0:
                 count = f"0/{self.total} (starting)"
+            elif self.unit and self._measuring(now):
+                count = f"{int(done)}/{self.total} (measuring the rate)"
             elif self.unit:
                 count = (f"{int(done)}/{self.total} ({self.rate(done):.1f} {self.unit}/s, "
                          f"{format_seconds(self.time_left(done))} left)")
@@ -977,6 +988,9 @@ class ProgressLine:
 
 RATE_SPAN = 2.0
 """Seconds of progress after the first before :meth:`ProgressLine.rate` measures from it."""
+STARTUP = 10.0
+"""Seconds before the first progress beyond which the bar shows no rate until it can measure
+one from the first progress (``ProgressLine._measuring``)."""
 
 
 def format_seconds(seconds: float) -> str:
