@@ -100,6 +100,25 @@ def ekf_reacquire() -> str:
             "default): " + "; ".join(parts) + ".")
 
 
+def shove_slip() -> str:
+    """The shove's peak side-slip speed of point A (its velocity across the heading, from the
+    trace at 1 ms, as tests/test_disturbances.py measures it), against rolling before it."""
+    import numpy as np
+
+    from twmr_mj import loop, scenario
+
+    sc = scenario.load("square_shove", ["duration=11"])
+    tr = loop.run(sc, trace_every=0.001).trace
+    t, th = tr["t"], tr["theta"]
+    vx, vy = np.gradient(tr["x"], t), np.gradient(tr["y"], t)
+    lateral = np.abs(-np.sin(th) * vx + np.cos(th) * vy)
+    during = lateral[(t > 9.9) & (t < 10.6)].max()
+    before = lateral[(t > 9.0) & (t < 9.9)].max()
+    return (f"`twmr-mj scenario square_shove` ({sc.controller}): peak side-slip speed "
+            f"{during:.2f} m/s during the shove (t = 9.9-10.6 s), against {before:.1g} m/s "
+            "while rolling before it.")
+
+
 def pure_pursuit() -> str:
     """``compare spiral`` with the example plug-in (its metrics table)."""
     import contextlib
@@ -225,6 +244,7 @@ BLOCKS = (
     Block("slip-shove", "python tools/readme_blocks.py --write slip-shove",
           _study_block("slip-shove")),
     Block("ekf-reacquire", "python tools/readme_blocks.py --write ekf-reacquire", ekf_reacquire),
+    Block("shove-slip", "python tools/readme_blocks.py --write shove-slip", shove_slip),
     Block("pure-pursuit", "python tools/readme_blocks.py --write pure-pursuit", pure_pursuit),
     Block("times", "python tools/bench_commands.py single", adapter=verbatim),
     Block("batch-times", "python tools/bench_commands.py batch", adapter=verbatim),
