@@ -196,3 +196,22 @@ def test_reproduce_readme_writes_the_study_blocks_it_has(tmp_path: Path) -> None
     text = readme.read_text(encoding="utf-8")
     assert readme_block.read_block(text, "study-runs") == summary.run_time(doc)
     assert text.startswith("a\n") and text.endswith("\nb\n") and "10 study runs" in text
+
+
+def test_reproduce_readme_leaves_a_block_its_study_cannot_make(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from twmr_mj.commands.reproduce import _study_blocks
+
+    doc = json.loads((ROOT / "reproduce" / "study" / "study.json").read_text(encoding="utf-8"))
+    doc["comparisons"] = [c for c in doc["comparisons"] if c["experiment"] != "square_slip"]
+    study = tmp_path / "study.json"
+    study.write_text(json.dumps(doc), encoding="utf-8")
+    readme = tmp_path / "README.md"
+    body = ("<!-- slip-shove:begin -->\nOLD\n<!-- slip-shove:end -->\n"
+            "<!-- study-runs:begin -->\nOLD\n<!-- study-runs:end -->\n")
+    readme.write_text(body, encoding="utf-8")
+    _study_blocks(readme, study)
+    text = readme.read_text(encoding="utf-8")
+    assert readme_block.read_block(text, "slip-shove") == "OLD"
+    assert readme_block.read_block(text, "study-runs") == summary.run_time(doc)
+    assert "README block slip-shove left as it was" in capsys.readouterr().err

@@ -76,11 +76,11 @@ def _study() -> dict:
 
 def _study_block(name: str) -> Callable[[], str]:
     """A block made from the committed study (reproduce/study/study.json), as
-    ``reproduce --readme`` writes it (``twmr_mj.study.summary.readme_blocks``)."""
+    ``reproduce --readme`` writes it (``twmr_mj.study.summary.readme_block``)."""
     def make() -> str:
         from twmr_mj.study import summary
 
-        return summary.readme_blocks(_study())[name]
+        return summary.readme_block(_study(), name)
 
     return make
 

@@ -97,7 +97,12 @@ def _study_blocks(readme: Path, study_json: Path) -> None:
     from twmr_mj.study import summary
 
     text = readme.read_text(encoding="utf-8")
-    made = summary.readme_blocks(json.loads(study_json.read_text(encoding="utf-8")))
+    doc = json.loads(study_json.read_text(encoding="utf-8"))
     for name in summary.README_BLOCKS:
-        if readme_block.read_block(text, name) is not None:
-            readme_block.replace_block(readme, name, made[name])
+        if readme_block.read_block(text, name) is None:
+            continue
+        try:
+            readme_block.replace_block(readme, name, summary.readme_block(doc, name))
+        except ValueError as exc:  # a study without what the block needs: left as it was
+            print(f"twmr-mj: note: README block {name} left as it was ({exc})",
+                  file=sys.stderr)

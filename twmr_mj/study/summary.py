@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["README_BLOCKS", "answer_table", "raised_by", "readme_blocks", "run_time"]
+__all__ = ["README_BLOCKS", "answer_table", "raised_by", "readme_block", "run_time"]
 
 ROWS = (
     ("iae", "tracking error, whole run (IAE)"),
@@ -113,7 +113,13 @@ README_BLOCKS = ("study-answer", "study-runs", "slip-shove")
 table; ``tools/readme_blocks.py`` makes them from ``reproduce/study/study.json``)."""
 
 
-def readme_blocks(doc: Mapping[str, Any]) -> dict[str, str]:
-    """The content of each of :data:`README_BLOCKS`, from ``doc``."""
-    return {"study-answer": answer_table(doc), "study-runs": run_time(doc),
-            "slip-shove": raised_by(doc, "square", ["square_slip", "square_shove"])}
+def readme_block(doc: Mapping[str, Any], name: str) -> str:
+    """The content of block ``name`` of :data:`README_BLOCKS`, from ``doc``.
+
+    Raises:
+        ValueError: the study lacks what the block needs (e.g. no square_slip experiment).
+        KeyError: not a block of :data:`README_BLOCKS`.
+    """
+    makers = {"study-answer": lambda: answer_table(doc), "study-runs": lambda: run_time(doc),
+              "slip-shove": lambda: raised_by(doc, "square", ["square_slip", "square_shove"])}
+    return makers[name]()
