@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from twmr_mj.commands.batching import add_quiet_option
+from twmr_mj.commands.batching import add_quiet_option, compile_note
 from twmr_mj.commands.common import UsageError, output_dir, say_default
 
 DESCRIPTION = """\
@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     overrides = ["duration=4"] if args.quick else []
     if not args.out:
         say_default(out, "--out DIR")
+    compile_note(args)
     start = time.perf_counter()
     path, table = reproduce.reproduce(out, workers=args.workers, n_offsets=offsets,
                                       n_seeds=seeds, seed=args.seed, engine=args.engine,
@@ -81,6 +82,27 @@ def run(args: argparse.Namespace) -> int:
                                       quiet=args.quiet)
     if readme is not None:
         reproduce.update_readme(readme, table)
+        _study_blocks(readme, out / "study" / "study.json")
     print(table)
     print(f"wrote {path} in {time.perf_counter() - start:.0f} s", file=sys.stderr)
     return 0
+
+
+def _study_blocks(readme: Path, study_json: Path) -> None:
+    """The README's blocks made from the study (``twmr_mj.study.summary.README_BLOCKS``:
+    the verdict table, the run count and time, the slip and shove), each one the README has."""
+    import json
+
+    from twmr_mj import readme_block
+    from twmr_mj.study import summary
+
+    text = readme.read_text(encoding="utf-8")
+    doc = json.loads(study_json.read_text(encoding="utf-8"))
+    for name in summary.README_BLOCKS:
+        if readme_block.read_block(text, name) is None:
+            continue
+        try:
+            readme_block.replace_block(readme, name, summary.readme_block(doc, name))
+        except ValueError as exc:  # a study without what the block needs: left as it was
+            print(f"twmr-mj: note: README block {name} left as it was ({exc})",
+                  file=sys.stderr)
