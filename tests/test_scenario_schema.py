@@ -30,6 +30,7 @@ TODAY_DEFAULTS: dict[str, Any] = {
     "controller": "bfsmc",
     "estimator": "ekf",
     "plant": "voltage",
+    "scene": "plain",  # issue 16: the arena is models/twmr/arena.xml
     "seed": 0,
     "trajectory_params": {},
     "initial_offset": {"x": -0.1, "y": 0.1, "theta": 0.2},
@@ -45,8 +46,21 @@ TODAY_DEFAULTS: dict[str, Any] = {
                "k_min_ratio": 0.25, "k_max_ratio": 4.0} for c in ("absmc", "abfsmc")},
     },
     "sensors": {"pose_rate": 100.0, "pose_noise_std": [0.002, 0.002, 0.002],
-                "encoder_noise_std": 0.0, "noise_power": 0.0, "noise_sample_time": 0.001},
+                "encoder_noise_std": 0.0, "noise_power": 0.0, "noise_sample_time": 0.001,
+                # issue 16: the robot's own sensors (twmr_mj.sensors)
+                "encoder": {"lines": 500, "gear_ratio": 2.0},
+                "imu": {"rate": 200.0, "gyro_noise_density": 0.014 * math.pi / 180,
+                        "gyro_bias_std": 0.05 * math.pi / 180, "gyro_bias_walk": 4e-5,
+                        "accel_noise_density": 160e-6 * 9.80665,
+                        "accel_bias_std": 5e-3 * 9.80665},
+                "lidar": {"rays": 360, "rate": 10.0, "max_range": 12.0, "min_range": 0.15,
+                          "range_noise": 0.01, "dropout_probability": 0.02}},
     "ekf": {"sigma_v": 0.01, "sigma_w": 0.02, "gate": 16.27, "reacquire_after": 20},
+    # issue 16: the fused estimator (twmr_mj.localisation.fused)
+    "fused": {"k_dist": 1e-4, "k_lat": 1e-5, "range_floor": 0.01, "beam_stride": 10,
+              "beam_gate": 10.827566170662733, "min_beams": 6, "min_accept": 0.5,
+              "reacquire_after": 5, "search_radius": 1.0, "search_heading": 0.5,
+              "slip_window": 20, "slip_threshold": 0.1, "slip_inflation": 100.0},
     "limits": {"max_error": 2.0},
     "disturbances": {
         "torque": {"step": 0.0, "step_until": 0.0, "sine_amplitude": 0.0, "sine_omega": 0.0},
@@ -118,7 +132,11 @@ def test_every_key_has_a_unit_and_a_doc() -> None:
     assert unitless_numbers == {"ekf.gate", "faults.dropout_probability",
                                 "faults.outlier_probability", "caster.rolling_resistance",
                                 *(f"gains.{c}.k_{b}_ratio" for c in ("absmc", "abfsmc")
-                                  for b in ("min", "max"))}
+                                  for b in ("min", "max")),
+                                # issue 16: ratios, probabilities and a chi-square threshold
+                                "sensors.encoder.gear_ratio", "sensors.lidar.range_noise",
+                                "sensors.lidar.dropout_probability", "fused.beam_gate",
+                                "fused.min_accept", "fused.slip_inflation"}
 
 
 def test_paths_are_unique_and_tables_come_before_their_keys() -> None:
@@ -271,7 +289,9 @@ def _changed(key: Key) -> Any:
                "sensors.pose_rate": 50.0, "sensors.pose_noise_std": [0.1, 0.2, 0.3],
                "trajectory": "spiral", "controller": "bsmc", "estimator": "truth",
                "plant": "torque", "seed": 7, "ekf.reacquire_after": 3, "name": "changed",
-               "description": "every key changed"}
+               "description": "every key changed",
+               # issue 16: a scene word; sensor rates that divide the 500 Hz control rate
+               "scene": "arena", "sensors.imu.rate": 100.0, "sensors.lidar.rate": 5.0}
     if key.path in special:
         return special[key.path]
     if key.path.endswith("_start"):
@@ -282,6 +302,8 @@ def _changed(key: Key) -> Any:
         return 0.25
     if key.rule.range == "(0, 1]":
         return 0.5
+    if key.rule.type_name == "integer":  # issue 16's counts (ray stride, lines, ...)
+        return key.default + 1
     return key.default + 1.5
 
 

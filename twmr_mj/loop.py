@@ -324,6 +324,7 @@ class Pipeline:
     progress: Callable[[float], None] | None
     n_steps: int
     meas_every: int
+    onboard: Any = None  # issue 16: twmr_mj.localisation.onboard.Onboard for estimator "fused"
 
 
 def build(sc: Scenario, *, trace_every: float | None = None,
@@ -377,19 +378,39 @@ def build(sc: Scenario, *, trace_every: float | None = None,
         drive=actuator.driver(plant.ctrl, plant.qfrc_applied, dof_r, dof_l),
         measurements=MeasurementStream(sc, meas_every), sinks=sinks,
         strides=[1 if r.rate is None else max(1, round(1.0 / (r.rate * dt))) for r in sinks],
-        trace=trace, progress=progress, n_steps=n_steps, meas_every=meas_every)
+        trace=trace, progress=progress, n_steps=n_steps, meas_every=meas_every,
+        onboard=_onboard(sc, plant, nominal))
+
+
+def _onboard(sc: Scenario, plant: RobotPlant, nominal: RobotParams) -> Any:
+    """The robot's own sensors and the fused EKF (issue 16), for ``estimator = "fused"``."""
+    if sc.estimator != "fused":
+        return None
+    if not isinstance(plant, Plant):
+        raise ValueError("estimator 'fused' needs the MuJoCo plant (physics='mujoco')")
+    from twmr_mj.localisation.onboard import Onboard
+
+    return Onboard(plant.model, plant.data, nominal, sc.control_dt, sc.robot_sensors,
+                   sc.fused, sc.seed, plant.pose(), plant.wheel_angles())
 
 
 def _make_plant(sc: Scenario, params: RobotParams, physics: str) -> RobotPlant:
     plant: RobotPlant
     if physics == "mujoco":
-        plant = Plant(params)
+        plant = Plant(params, *(() if sc.scene == "plain" else (_scene_path(sc.scene),)))
     elif physics == "analytic":
         plant = AnalyticPlant(params, "simplified", sc.physics_dt)
     else:
         raise ValueError(f"physics = {physics!r}: expected mujoco or analytic")
     plant.set_timestep(sc.physics_dt)
     return plant
+
+
+def _scene_path(scene: str) -> Any:
+    """models/twmr/<scene>.xml (issue 16: ``arena``)."""
+    from twmr_mj.plant import MODEL_DIR
+
+    return MODEL_DIR / f"{scene}.xml"
 
 
 def _physics_step(sc: Scenario, plant: RobotPlant) -> Callable[[], None]:
@@ -469,6 +490,10 @@ def stepper(p: Pipeline, pause_every: int = 0) -> Generator[int, None, _Stop]:
         math.remainder
     wheel_r, wheel_l = plant.wheel_qpos_adr
     covariance_terms = p.ekf.covariance_terms
+    onboard = p.onboard  # issue 16: the fused estimator's sensors and EKF, or None
+    onboard_step = onboard.step if onboard is not None else None
+    if onboard is not None:
+        covariance_terms = onboard.ekf.covariance_terms
     single_sink = len(sinks) == 1 and strides[0] == frame_stride
     write_one = sinks[0].write if sinks else _no_sink
     surfaces: Any = p.inner  # s1 s2 u1 u2: every inner loop has them (make_controllers)
@@ -528,7 +553,9 @@ def stepper(p: Pipeline, pause_every: int = 0) -> Generator[int, None, _Stop]:
                 ekf_predict(v, w, dt)
             if have_z:
                 ekf_update(z[0], z[1], z[2])
-            if use_ekf:
+            if onboard_step is not None:
+                xh, yh, thh = onboard_step(k, t, q[wheel_r], q[wheel_l])
+            elif use_ekf:
                 xh, yh, thh = ekf.state
             elif use_measurement:
                 xh, yh, thh = z
@@ -620,7 +647,8 @@ def finish(p: Pipeline, stop: _Stop) -> RunResult:
                 "saturated_steps_left": act.saturated_left,
                 "dropped_measurements": stop.n_dropped, "outliers_injected": stop.n_outliers,
                 "ekf_predict_only": ekf.n_predict_only,
-                "ekf_reacquired": ekf.n_reacquired},
+                "ekf_reacquired": ekf.n_reacquired,
+                **(p.onboard.counts() if p.onboard is not None else {})},
         trace=p.trace.columns() if p.trace is not None else {},
         completed=not reason, stop_reason=reason, status=status,
         t_stop=stop.t if reason else p.sc.duration, last_good=stop.last_good)

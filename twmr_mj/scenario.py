@@ -43,6 +43,7 @@ from twmr_mj.scenario_schema import (
 )
 
 SCENARIO_DIR = paths.scenarios_dir()
+ROBOT_SENSOR_TABLES = ("encoder", "imu", "lidar")
 
 __all__ = ["CONTROLLERS", "DEFAULTS", "ESTIMATORS", "NUMBER", "PLANT_MODES", "SCENARIO_DIR",
            "SCHEMA", "Scenario", "ScenarioError", "from_dict", "list_scenarios", "load",
@@ -82,6 +83,19 @@ class Scenario:
         dict(DEFAULTS["faults"])))
     robot: robot_mod.Robot | None = None  # None: the thesis's robot, RobotParams()
     caster: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    # issue 16: the world and the robot's own sensors / the fused estimator (twmr_mj.sensors,
+    # twmr_mj.localisation); robot_sensors holds the tables encoder, imu, lidar
+    scene: str = "plain"
+    robot_sensors: Mapping[str, Mapping[str, float]] = field(default_factory=lambda: (
+        MappingProxyType({k: MappingProxyType(dict(DEFAULTS["sensors"][k]))
+                          for k in ROBOT_SENSOR_TABLES})))
+    fused: Mapping[str, float] = field(default_factory=lambda: MappingProxyType(
+        dict(DEFAULTS["fused"])))
+
+    @property
+    def uses_robot_sensors(self) -> bool:
+        """The arena or the fused estimator: the issue-16 keys matter (and are in as_dict)."""
+        return self.scene != "plain" or self.estimator == "fused"
 
     def nominal_params(self) -> RobotParams:
         """The robot's parameters: the controllers' model (``plant_change`` not applied), with
@@ -115,7 +129,8 @@ class Scenario:
             "sensors": {"pose_rate": self.pose_rate, "pose_noise_std": list(self.pose_noise_std),
                         "encoder_noise_std": self.encoder_noise_std,
                         # the noise is resolved into pose_noise_std at load
-                        "noise_power": 0.0, "noise_sample_time": 0.001},
+                        "noise_power": 0.0, "noise_sample_time": 0.001,
+                        **{k: dict(v) for k, v in self.robot_sensors.items()}},
             "ekf": dict(self.ekf), "limits": {"max_error": self.max_error},
             "disturbances": {
                 "torque": dict(zip(("step", "step_until", "sine_amplitude", "sine_omega"),
@@ -131,6 +146,8 @@ class Scenario:
             # goes inline, so that a worker without the file system rebuilds it
             **({} if self.robot is None else {"robot": robot_mod.robot_to_dict(self.robot)}),
             **({"caster": dict(self.caster)} if self.caster else {}),  # as before without one
+            # issue 16: the world, the robot's own sensors and the fused estimator
+            "scene": self.scene, "fused": dict(self.fused),
         }
 
 
@@ -371,6 +388,11 @@ def _robot_of(value: Any, where: str) -> robot_mod.Robot | None:
         raise ScenarioError(message) from None
 
 
+def _numbers(table: Mapping[str, Any]) -> dict[str, float]:
+    """A table of numbers with its integers kept as ints (counts) and the rest as floats."""
+    return {k: v if isinstance(v, int) else float(v) for k, v in table.items()}
+
+
 def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
     """Validate a complete nested dict (defaults already merged) into a Scenario."""
     _validate_scenario(data, where)
@@ -429,6 +451,11 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         faults=MappingProxyType({k: float(v) for k, v in data["faults"].items()}),
         robot=robot,
         caster=MappingProxyType({k: v if k == "kind" else float(v) for k, v in caster.items()}),
+        scene=str(data.get("scene", "plain")),
+        robot_sensors=MappingProxyType({
+            k: MappingProxyType(_numbers({**DEFAULTS["sensors"][k], **sensors.get(k, {})}))
+            for k in ROBOT_SENSOR_TABLES}),
+        fused=MappingProxyType(_numbers({**DEFAULTS["fused"], **data.get("fused", {})})),
     )
     try:
         scenario.make_reference()

@@ -49,7 +49,8 @@ from twmr_mj.names import suggest
 from twmr_mj.params import CASTERS
 
 CONTROLLERS = ("bsmc", "bfsmc", "pi", "absmc", "abfsmc")
-ESTIMATORS = ("ekf", "measurement", "truth")
+ESTIMATORS = ("ekf", "measurement", "truth", "fused")
+SCENES = ("plain", "arena")
 PLANT_MODES = ("voltage", "torque")
 
 UNITLESS = "-"
@@ -141,6 +142,58 @@ def _adaptive(c: str, base: str, gain: str) -> tuple[Key, ...]:
 
 _RATIO_MIN = Rule("number", NUMBER, "a number in (0, 1]", lambda x: bool(0 < x <= 1), "(0, 1]")
 _ADAPTIVE = (*_adaptive("absmc", "bsmc", "k"), *_adaptive("abfsmc", "bfsmc", "k_u"))
+
+# ---- issue 16: the robot's own sensors and the fused localisation (twmr_mj.sensors,
+# twmr_mj.localisation); the defaults are the sensors' spec defaults, whose docstrings cite them
+_INT1 = integer(at_least=1)
+_ROBOT_SENSORS: tuple[Key, ...] = (
+    _t("sensors.encoder", "wheel encoders as quantised counts (twmr_mj.sensors.encoder): "
+                          "4 lines gear_ratio counts per wheel revolution"),
+    Key("sensors.encoder.lines", _INT1, 500, UNITLESS, "encoder lines per motor revolution"),
+    _pos("sensors.encoder.gear_ratio", 2.0, UNITLESS, "motor turns per wheel turn"),
+    _t("sensors.imu", "6-axis IMU, BMI088 figures (twmr_mj.sensors.imu)"),
+    _pos("sensors.imu.rate", 200.0, "Hz", "output data rate: 1/control_dt divided by a whole "
+                                          "number"),
+    _nonneg("sensors.imu.gyro_noise_density", 2.443460952792061e-4, "rad/s/Hz^1/2",
+            "gyro white noise density"),
+    _nonneg("sensors.imu.gyro_bias_std", 8.726646259971648e-4, "rad/s",
+            "std of the gyro's turn-on bias"),
+    _nonneg("sensors.imu.gyro_bias_walk", 4e-5, "rad/s^2/Hz^1/2", "gyro bias random walk"),
+    _nonneg("sensors.imu.accel_noise_density", 1.569064e-3, "m/s^2/Hz^1/2",
+            "accelerometer white noise density"),
+    _nonneg("sensors.imu.accel_bias_std", 0.04903325, "m/s^2", "accelerometer bias std"),
+    _t("sensors.lidar", "planar 360-degree lidar, RPLIDAR A1-like (twmr_mj.sensors.lidar); "
+                        "needs scene = \"arena\""),
+    Key("sensors.lidar.rays", _INT1, 360, UNITLESS, "rays per scan"),
+    _pos("sensors.lidar.rate", 10.0, "Hz", "scans per second: 1/control_dt divided by a whole "
+                                           "number"),
+    _pos("sensors.lidar.max_range", 12.0, "m", "longest return"),
+    _nonneg("sensors.lidar.min_range", 0.15, "m", "shortest return; < max_range"),
+    _nonneg("sensors.lidar.range_noise", 0.01, UNITLESS, "range std / range"),
+    Key("sensors.lidar.dropout_probability", PROBABILITY, 0.02, UNITLESS,
+        "chance a return is lost; < 1"),
+)
+_FUSED: tuple[Key, ...] = (
+    _t("fused", "the encoder + gyro + lidar EKF of estimator = \"fused\" "
+                "(twmr_mj.localisation.fused)"),
+    _nonneg("fused.k_dist", 1e-4, "m^2/m", "longitudinal slip variance per metre"),
+    _nonneg("fused.k_lat", 1e-5, "m^2/m", "lateral slip variance per metre"),
+    _nonneg("fused.range_floor", 0.01, "m", "range std added to the lidar's (map, timing)"),
+    Key("fused.beam_stride", _INT1, 10, UNITLESS, "use every n-th lidar ray"),
+    _pos("fused.beam_gate", 10.827566170662733, UNITLESS,
+         "per-beam NIS gate (chi-square 1 dof; 10.83 = p 0.001)"),
+    Key("fused.min_beams", _INT1, 6, UNITLESS, "fewest accepted beams for an update"),
+    Key("fused.min_accept", PROBABILITY, 0.5, UNITLESS,
+        "least accepted fraction of the usable beams for an update"),
+    Key("fused.reacquire_after", integer(note="(0 = never)"), 5, UNITLESS,
+        "re-initialise from the scan after this many consecutive rejected scans"),
+    _pos("fused.search_radius", 1.0, "m", "the re-initialisation's search box, x and y"),
+    _pos("fused.search_heading", 0.5, "rad", "the re-initialisation's search in theta"),
+    Key("fused.slip_window", _INT1, 20, UNITLESS, "IMU samples the slip detector averages"),
+    _pos("fused.slip_threshold", 0.1, "rad/s", "odometry-gyro yaw-rate gap that flags slip"),
+    Key("fused.slip_inflation", number(at_least=1.0), 100.0, UNITLESS,
+        "odometry noise factor while slip is flagged"),
+)
 ADAPTIVE_BASE = {"absmc": "bsmc", "abfsmc": "bfsmc"}
 """The adaptive controllers' base: its [gains.<base>] table (and gains file) gives K0."""
 
@@ -156,6 +209,9 @@ SCHEMA: tuple[Key, ...] = (
     Key("estimator", one_of(ESTIMATORS), "ekf", UNITLESS, "the pose the controller uses"),
     Key("plant", one_of(PLANT_MODES), "voltage", UNITLESS,
         "voltage: DC motors with the supply limit; torque: ideal wheel torques"),
+    Key("scene", one_of(SCENES), "plain", UNITLESS,
+        "plain: the open floor (models/twmr/scene.xml); arena: the walled hall with the "
+        "lidar's map (models/twmr/arena.xml, arena_map.toml)"),
     Key("seed", integer(), 0, UNITLESS, "seeds every random draw of the run"),
     Key("robot", ROBOT, ABSENT, UNITLESS,
         "a robot file (twmr_mj.robot) by the name of a shipped one (models/NAME.toml) or a "
@@ -208,12 +264,14 @@ SCHEMA: tuple[Key, ...] = (
             "pose noise as the thesis gives it (5.3): variance = power / sample time; "
             "> 0 overrides pose_noise_std"),
     _pos("sensors.noise_sample_time", 0.001, "s", "the sample time of noise_power"),
+    *_ROBOT_SENSORS,
     _t("ekf", "the pose estimator (twmr_mj.estimator)"),
     _nonneg("ekf.sigma_v", 0.01, "m/s", "process noise std of the speed"),
     _nonneg("ekf.sigma_w", 0.02, "rad/s", "process noise std of the turn rate"),
     _nonneg("ekf.gate", 16.27, UNITLESS, "NIS gate threshold (chi-square, 3 dof); 0 = no gate"),
     Key("ekf.reacquire_after", integer(note="(0 = never)"), 20, UNITLESS,
         "restart from the measurement after this many consecutive gate rejections; 0 = never"),
+    *_FUSED,
     _t("limits", "when a run stops"),
     _pos("limits.max_error", 2.0, "m", "the run stops when the tracking error passes it"),
     _t("gains_file", "a gains TOML per controller (twmr-mj tune writes them), relative to the "
@@ -385,11 +443,40 @@ def check_relations(data: Mapping[str, Any], where: str) -> int:
                 raise ScenarioError(f"{where}: key 'disturbances.{name}.{prefix}{axis}_end' = "
                                     f"{end}: expected >= {prefix}{axis}_start = {start} "
                                     "(a negative duration)")
+    _check_robot_sensors(data, where)
     faults = data["faults"]
     if faults["dropout_end"] < faults["dropout_start"]:
         raise ScenarioError(f"{where}: key 'faults.dropout_end' = {faults['dropout_end']}: "
                             f"expected >= faults.dropout_start = {faults['dropout_start']}")
     return n_sub
+
+
+def _check_robot_sensors(data: Mapping[str, Any], where: str) -> None:
+    """Issue 16's relations: the IMU's and the lidar's rates divide the control rate, the
+    lidar's min_range is below its max_range, the fused estimator runs in the arena. Checked
+    only where the sensors run (estimator fused or scene arena): a plain scenario with another
+    control period keeps loading."""
+    if data.get("estimator") != "fused" and data.get("scene", "plain") == "plain":
+        return
+    control_dt = data["timing"]["control_dt"]
+    sensors = data["sensors"]
+    for name in ("imu", "lidar"):
+        rate = sensors.get(name, DEFAULTS["sensors"][name])["rate"]
+        ratio = 1.0 / (rate * control_dt)
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ScenarioError(f"{where}: key 'sensors.{name}.rate' = {rate}: expected "
+                                f"1/control_dt = {1 / control_dt:g} Hz divided by a whole "
+                                "number (a sample every n control steps)")
+    lidar = sensors.get("lidar", DEFAULTS["sensors"]["lidar"])
+    if lidar["min_range"] >= lidar["max_range"]:
+        raise ScenarioError(f"{where}: key 'sensors.lidar.min_range' = {lidar['min_range']}: "
+                            f"expected < sensors.lidar.max_range = {lidar['max_range']} m")
+    if lidar["dropout_probability"] >= 1:
+        raise ScenarioError(f"{where}: key 'sensors.lidar.dropout_probability' = "
+                            f"{lidar['dropout_probability']}: expected < 1 (every return lost)")
+    if data.get("estimator") == "fused" and data.get("scene", "plain") != "arena":
+        raise ScenarioError(f"{where}: key 'estimator' = \"fused\": expected scene = "
+                            "\"arena\" (the lidar needs the arena's map)")
 
 
 def key_rows() -> Iterator[tuple[str, str, str, str, str, str]]:
