@@ -134,6 +134,9 @@ class ArenaMap:
             normal[take] = hn[take]
         best = np.where(best <= max_range, best, np.inf)
         normal[~np.isfinite(best)] = np.nan
+        # face the ray (n . d < 0): a box side's normal has its winding's sign otherwise
+        flip = np.sum(normal * d, axis=1) > 0
+        normal[flip] = -normal[flip]
         return best, normal
 
     def expected(self, pose: tuple[float, float, float], mount: tuple[float, float],
