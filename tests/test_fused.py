@@ -194,7 +194,7 @@ def test_nees_inside_its_chi_square_bounds() -> None:
 
 def test_nees_fails_for_an_overconfident_filter() -> None:
     """Negative control: told 0.4 x every noise std, the same test must fail."""
-    inside, mean, lo, hi = _anees(0.4, steps=600)
+    inside, mean, _, hi = _anees(0.4, steps=600)
     assert inside < 0.3, (inside, mean)
     assert mean > hi
 
