@@ -57,9 +57,14 @@ def _assert_same(sc: scenario.Scenario, got: object, want: loop.RunResult) -> fl
     return worst
 
 
+def _batchable() -> list[str]:
+    """The shipped scenarios the engine runs: not the fused estimator's (issue 16)."""
+    return [n for n in scenario.list_scenarios() if scenario.load(n).estimator != "fused"]
+
+
 def _mixed(duration: float) -> list[scenario.Scenario]:
     scs = []
-    for name in scenario.list_scenarios():
+    for name in _batchable():
         for c in CONTROLLERS:
             scs.append(scenario.load(name, [f"controller={c}", f"duration={duration}"]))
     for i, extra in enumerate(VARIANTS):
@@ -160,7 +165,7 @@ def test_timesteps_are_split_into_groups() -> None:
 
 @pytest.mark.slow
 def test_full_duration_equals_scalar() -> None:
-    scs = [scenario.load(name, [f"controller={c}"]) for name in scenario.list_scenarios()
+    scs = [scenario.load(name, [f"controller={c}"]) for name in _batchable()
            for c in CONTROLLERS]
     res = run_batch(scs)
     worst = max(_assert_same(sc, r, _scalar(sc)) for sc, r in zip(scs, res, strict=True))

@@ -691,6 +691,10 @@ def run(sc: Scenario, *, trace_every: float | None = None,
               recorders=recorders, physics=physics)
     for r in p.sinks:
         r.open(sc, p.plant)  # type: ignore[arg-type]  # only the trace sees the analytic plant
+    if p.onboard is not None:  # issue 16: a sink that shows the lidar and the map
+        for r in p.sinks:
+            if hasattr(r, "attach_onboard"):
+                r.attach_onboard(p.onboard)
     try:
         stop = steps(p)
     except BaseException:

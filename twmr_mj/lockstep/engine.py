@@ -169,6 +169,11 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
     if physics != "mujoco":
         raise BatchInputError(f"physics = {physics!r}: the batch engine runs the MuJoCo plant "
                               "only; use loop.run(physics='analytic') for the analytic one")
+    for sc in scs:  # issue 16: the onboard sensors and the arena are scalar-loop features
+        if sc.estimator == "fused" or sc.scene != "plain":
+            raise BatchInputError(f"{sc.name}: estimator = {sc.estimator!r}, scene = "
+                                  f"{sc.scene!r}: the batch engine runs the pose EKF on the "
+                                  "plain floor only; run it with --engine pool (loop.run)")
     if plant_params is None or isinstance(plant_params, RobotParams):
         pps = [plant_params or sc.plant_params() for sc in scs]
     else:

@@ -111,6 +111,10 @@ RUN_COLOURS = ((230, 120, 40), (60, 170, 230), (140, 200, 80), (200, 90, 200))
 TRUE_COLOUR = (40, 200, 120)
 ESTIMATE_COLOUR = (80, 140, 255)
 MEASUREMENT_COLOUR = (255, 100, 80)
+MAP_COLOUR = (190, 184, 165)
+LANDMARK_COLOUR = (217, 115, 38)
+SCAN_COLOUR = (255, 60, 200)
+"""Issue 16: the arena's walls and crates, its pillars, the lidar's returns."""
 REFERENCE_COLOUR = (240, 190, 30)
 
 
@@ -453,6 +457,7 @@ class RerunRecorder:
         self._last_est: NDArray[np.float64] | None = None
         self._wheels: dict[str, tuple[float, float, float]] = {}
         self._colour: tuple[int, int, int] | None = None
+        self._onboard: Any = None  # issue 16: the fused estimator's sensors (attach_onboard)
         if prefix and prefix in session.runs and len(session.runs) > 1:
             self._colour = RUN_COLOURS[session.runs.index(prefix) % len(RUN_COLOURS)]
 
@@ -519,6 +524,58 @@ class RerunRecorder:
         self._last_true = self._last_est = None
         self._sent = time.perf_counter()
 
+    def attach_onboard(self, onboard: Any) -> None:
+        """Issue 16: show the arena's map (static, ``world/map``) and every lidar scan
+        (``world/lidar/scan``: the returns as points, placed from the *estimated* pose, so a
+        good estimate lays them on the map; sent with the frames). The covariance ellipse is
+        the fused filter's (its ``covariance_terms`` feed the frames). ``onboard`` is the
+        loop's :class:`twmr_mj.localisation.onboard.Onboard`; it keeps its scans for us."""
+        self._onboard = onboard
+        onboard.keep_scans = True
+        rec, e = self.session.stream, self._e
+        arena = onboard.ekf.map
+        if len(arena.boxes):
+            b = arena.boxes
+            rec.log(e("world/map/boxes"), rr.Boxes3D(
+                half_sizes=np.column_stack([b[:, 2], b[:, 3], np.full(len(b), 0.3)]),
+                centers=np.column_stack([b[:, 0], b[:, 1], np.full(len(b), 0.3)]),
+                quaternions=geometry.yaw_quat_xyzw(b[:, 4]), colors=[MAP_COLOUR],
+                fill_mode="solid"), static=True)
+        if len(arena.circ_r):
+            c = arena.circ_c
+            rec.log(e("world/map/landmarks"), rr.Cylinders3D(
+                lengths=np.full(len(c), 0.6), radii=arena.circ_r,
+                centers=np.column_stack([c, np.full(len(c), 0.3)]), colors=[LANDMARK_COLOUR],
+                fill_mode="solid"), static=True)
+        rec.log(e("world/lidar/scan"), rr.Points3D.from_fields(radii=0.02,
+                                                               colors=[SCAN_COLOUR]),
+                static=True)
+
+    def _send_scans(self) -> None:
+        """The scans kept since the last send, as one column of point batches."""
+        onboard = self._onboard
+        if onboard is None or not onboard.scans:
+            return
+        scans, onboard.scans = onboard.scans, []
+        spec = onboard.lidar.spec
+        angles = spec.angles
+        mx, my, mz = spec.mount
+        z = mz + onboard.ekf.cfg.wheel_radius
+        times, batches = [], []
+        for t, ranges, (x, y, th), _ in scans:
+            ok = np.isfinite(ranges)
+            c, s_ = math.cos(th), math.sin(th)
+            ox, oy = x + c * mx - s_ * my, y + s_ * mx + c * my
+            a = th + angles[ok]
+            r = ranges[ok]
+            batches.append(np.column_stack([ox + r * np.cos(a), oy + r * np.sin(a),
+                                            np.full(r.size, z)]))
+            times.append(t)
+        self.session.stream.send_columns(
+            self._e("world/lidar/scan"), indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+            columns=rr.Points3D.columns(positions=np.vstack(batches)).partition(
+                [len(b) for b in batches]))
+
     def write(self, frame: tuple[float, ...]) -> None:
         self._rows.append(frame)
         if len(self._rows) >= self._max_batch or time.perf_counter() - self._sent > self._every:
@@ -535,6 +592,7 @@ class RerunRecorder:
 
     # ---- sending -----------------------------------------------------------------------------
     def _send(self) -> None:
+        self._send_scans()
         self._sent = time.perf_counter()
         rows = self._rows
         if not rows:

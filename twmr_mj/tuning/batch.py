@@ -355,6 +355,12 @@ def _map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask]
         return map_runs(handle, run_task, tasks, on_result=on_result,
                         on_lost=lambda _, t: lost_outcome(t))
     scalar = [i for i, t in enumerate(tasks) if not _builtin_controller(t)]
+    onboard = sum(1 for i in scalar if _onboard_sensors(tasks[i]))
+    if onboard:  # issue 16: one line, then the pool runs them
+        import sys
+
+        print(f"twmr-mj: note: {onboard} run(s) with estimator = \"fused\" or the arena go to "
+              "the per-run pool (the batch engine has no onboard sensors)", file=sys.stderr)
     if scalar:
         return _split_map(handle, tasks, scalar, on_result, max_chunk)
     # Chunks of alike runs: the engine steps each (controller, reference) group of a chunk as
@@ -407,10 +413,20 @@ def lost_outcome(task: RunTask) -> RunOutcome:
                       reason=LOST_REASON, tag=task.tag)
 
 
+def _onboard_sensors(task: RunTask) -> bool:
+    """The fused estimator or the arena (issue 16): a scalar-loop task."""
+    sc = task.scenario
+    return sc.get("estimator") == "fused" or sc.get("scene", "plain") != "plain"
+
+
 def _builtin_controller(task: RunTask) -> bool:
+    """Whether the lockstep engine can run the task: a built-in controller, and (issue 16)
+    neither the fused estimator nor the arena, which go to the per-run pool instead."""
     from twmr_mj import plugins
     from twmr_mj.scenario import DEFAULTS
 
+    if _onboard_sensors(task):
+        return False
     return plugins.on_batch_engine(str(task.scenario.get("controller",
                                                          DEFAULTS["controller"])))
 
