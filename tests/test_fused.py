@@ -242,3 +242,24 @@ def test_without_recovery_the_track_stays_lost() -> None:
 
 def test_gate_constant() -> None:
     assert CHI2_1DOF_P001 == pytest.approx(chi2.ppf(0.999, 1), rel=1e-12)
+
+
+def test_the_gate_counts_the_prior_uncertainty() -> None:
+    """The per-beam gate is nu^2 <= gate (H P H^T + sigma^2): a filter 50 cm off with a prior
+    std of 50 cm takes a noise-free scan (each beam's |nu| is many sigma_r but inside the
+    prior's spread) and halves its error at least; a +2 m return is still gated."""
+    cfg = _cfg()
+    p0 = np.diag([0.5 ** 2, 0.5 ** 2, 0.02 ** 2, 1e-6])
+    truth = (1.4, 0.2, 0.3)
+    ekf = FusedEKF(cfg, ARENA, (1.0, 0.5, 0.3), p0)
+    h, _ = ARENA.expected(truth, cfg.mount, np.asarray(cfg.alphas), cfg.max_range)
+    z = np.where(np.isfinite(h), h, np.nan)
+    first = next(i for i in range(0, len(z), cfg.beam_stride) if np.isfinite(z[i]))
+    z[first] += 2.0  # a used beam (every beam_stride-th) with a return
+    assert ekf.correct(z)
+    assert ekf.n_beams_gated == 1
+    # one linearised step from 50 cm leaves 21 cm (measured: the beams' hits move between
+    # obstacles over such a shift; an iterated update would go further, the EKF does not
+    # iterate; in the loop the estimate never starts this far off)
+    err = math.hypot(ekf.x[0] - truth[0], ekf.x[1] - truth[1])
+    assert err < 0.5 * math.hypot(0.4, 0.3), err  # half the start error at least
