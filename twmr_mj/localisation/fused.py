@@ -197,21 +197,46 @@ class FusedEKF:
         x[0] += ds * cm
         x[1] += ds * sm
         x[2] = wrap_angle(x[2] + omega * dt)
-        f = np.eye(4)
-        f[0, 2] = -ds * sm
-        f[1, 2] = ds * cm
-        f[0, 3] = ds * sm * 0.5 * dt
-        f[1, 3] = -ds * cm * 0.5 * dt
-        f[2, 3] = -dt
+        # P = F P F^T + G diag(var_ds, var_g) G^T + q_lat n n^T + var_bw e_b e_b^T, written out
+        # in scalars (numpy's per-call cost is most of a 4x4 product's): F's rows are
+        # r0 = e0 + a e2 + c e3, r1 = e1 + b e2 + d e3, r2 = e2 - dt e3, r3 = e3
+        a, b = -ds * sm, ds * cm
+        cc, dd = -0.5 * dt * a, -0.5 * dt * b
+        (p00, p01, p02, p03), (_, p11, p12, p13), (_, _, p22, p23), (_, _, _, p33) = \
+            self.P.tolist()
+        # T = F P (row i of T is r_i^T P), then M = T F^T
+        t0 = (p00 + a * p02 + cc * p03, p01 + a * p12 + cc * p13, p02 + a * p22 + cc * p23,
+              p03 + a * p23 + cc * p33)
+        t1 = (p01 + b * p02 + dd * p03, p11 + b * p12 + dd * p13, p12 + b * p22 + dd * p23,
+              p13 + b * p23 + dd * p33)
+        t2 = (p02 - dt * p03, p12 - dt * p13, p22 - dt * p23, p23 - dt * p33)
+        t3 = (p03, p13, p23, p33)
+
+        def times_ft(t: tuple[float, float, float, float]) -> tuple[float, float, float,
+                                                                     float]:
+            return (t[0] + a * t[2] + cc * t[3], t[1] + b * t[2] + dd * t[3],
+                    t[2] - dt * t[3], t[3])
+
+        m0, m1, m2, m3 = times_ft(t0), times_ft(t1), times_ft(t2), times_ft(t3)
         infl = c.slip_inflation if slipping else 1.0
         var_ds = self._var_quant + c.k_dist * infl * abs(ds)
-        g = np.array([[cm, -ds * sm * 0.5 * dt], [sm, ds * cm * 0.5 * dt], [0.0, dt],
-                      [0.0, 0.0]])
-        qu = np.diag([var_ds, c.gyro_white_std ** 2])
-        n = np.array([-sm, cm, 0.0, 0.0])
-        p = f @ self.P @ f.T + g @ qu @ g.T + (c.k_lat * infl * abs(ds)) * np.outer(n, n)
-        p[3, 3] += c.gyro_walk_std ** 2
-        self.P = 0.5 * (p + p.T)
+        var_g = c.gyro_white_std ** 2
+        q_lat = c.k_lat * infl * abs(ds)
+        g01, g11 = -0.5 * ds * sm * dt, 0.5 * ds * cm * dt  # G = [[cm, g01], [sm, g11], [0, dt]]
+        q00 = var_ds * cm * cm + var_g * g01 * g01 + q_lat * sm * sm
+        q01 = var_ds * cm * sm + var_g * g01 * g11 - q_lat * sm * cm
+        q11 = var_ds * sm * sm + var_g * g11 * g11 + q_lat * cm * cm
+        q02, q12, q22 = var_g * g01 * dt, var_g * g11 * dt, var_g * dt * dt
+        o01 = 0.5 * (m0[1] + m1[0]) + q01
+        o02 = 0.5 * (m0[2] + m2[0]) + q02
+        o03 = 0.5 * (m0[3] + m3[0])
+        o12 = 0.5 * (m1[2] + m2[1]) + q12
+        o13 = 0.5 * (m1[3] + m3[1])
+        o23 = 0.5 * (m2[3] + m3[2])
+        self.P = np.array([[m0[0] + q00, o01, o02, o03],
+                           [o01, m1[1] + q11, o12, o13],
+                           [o02, o12, m2[2] + q22, o23],
+                           [o03, o13, o23, m3[3] + c.gyro_walk_std ** 2]])
         self.n_predict += 1
 
     # ---- correction ------------------------------------------------------------------------
