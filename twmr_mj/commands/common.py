@@ -282,6 +282,15 @@ def format_metrics(result: RunResult) -> str:
                      f"{c['dropped_measurements']} / {c['outliers_injected']}")
     lines.append(f"  {'saturated steps right / left':<32} {c['saturated_steps_right']} / "
                  f"{c['saturated_steps_left']}")
+    if "lidar_scans" in c:  # issue 16: the fused estimator (its own counts; the pose EKF's
+        # above ran beside it, unused)
+        lines += [f"  {'lidar scans fused / rejected':<32} {c['lidar_updates']} / "
+                  f"{c['lidar_rejected_scans']} (of {c['lidar_scans']})",
+                  f"  {'lidar beams used / gated':<32} {c['lidar_beams_used']} / "
+                  f"{c['lidar_beams_gated']}",
+                  f"  {'re-initialisations':<32} {c['fused_reinit']}",
+                  f"  {'slip flagged: events / samples':<32} {c['slip_events']} / "
+                  f"{c['slip_samples']}"]
     t_end = sc.duration if result.completed or not math.isfinite(result.t_stop) \
         else result.t_stop
     steps = round(t_end / sc.control_dt)

@@ -24,6 +24,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from twmr_mj.angles import wrap_angle
 from twmr_mj.localisation.arena_map import ARENA_MAP, ArenaMap, load_map
 from twmr_mj.localisation.fused import FusedConfig, FusedEKF
 from twmr_mj.params import RobotParams
@@ -96,6 +97,11 @@ class Onboard:
         p0 = np.diag([1e-4, 1e-4, (math.pi / 180) ** 2, cfg.gyro_bias_std ** 2])
         self.ekf = FusedEKF(cfg, arena or load_map(ARENA_MAP), start, p0)
         self._last = (0, 0)
+        self._omega = 0.0  # the last gyro z sample [rad/s]
+        self._v = 0.0  # the speed over the last IMU interval, from the counts [m/s]
+        self._k_imu = 0  # the control step of the last IMU sample
+        self._dt = control_dt
+        self._half_r_rpc = 0.5 * nominal.R * enc.rad_per_count
         self.keep_scans = keep_scans
         self.scans: list[tuple[float, np.ndarray, tuple[float, float, float],
                                np.ndarray]] = []
@@ -103,17 +109,30 @@ class Onboard:
         self.accel: np.ndarray | None = None
 
     def step(self, k: int, t: float, phi_r: float, phi_l: float) -> tuple[float, float, float]:
-        """Control step k at time t with the wheel angles [rad]: the estimate (x, y, theta)."""
+        """Control step k at time t with the wheel angles [rad]: the estimate (x, y, theta).
+
+        Between two IMU samples the filter's mean is carried forward at the speed of the last
+        IMU interval (its counts over its length) and the last gyro rate, the same midpoint
+        step as the prediction (the covariance is not carried): the controllers then see a
+        pose that moves every control step, not a staircase at the IMU rate. Measured on
+        10 s (BFSMC), the torque's chattering TV(tau)/T [N m/s], square / circle: 335 / - on
+        the staircase, 65 / 81 carried on the raw counts (one count is 0.118 mm, 4 counts per
+        control step at 0.5 m/s: the quantisation reaches the controller), 40 / 39 at the
+        interval's speed (kept); 12 / 12 with the pose EKF on exact wheel speeds."""
         ekf = self.ekf
+        cr, cl = self.encoders.counts(phi_r, phi_l)
+        lr, ll = self._last
         if k and k % self.imu_every == 0:
-            cr, cl = self.encoders.counts(phi_r, phi_l)
-            lr, ll = self._last
             self._last = (cr, cl)
             sd = self._data.sensordata
             a = self._gyro
             force = None if self._acc is None else np.array(sd[self._acc:self._acc + 3])
             gyro, self.accel = self.imu.read(np.array(sd[a:a + 3]), force)
-            ekf.predict(cr - lr, cl - ll, float(gyro[2]))
+            self._omega = float(gyro[2])
+            self._v = self._half_r_rpc * ((cr - lr) + (cl - ll)) / (self._dt * (k - self._k_imu))
+            self._k_imu = k
+            ekf.predict(cr - lr, cl - ll, self._omega)
+            lr, ll = cr, cl
         if k and k % self.lidar_every == 0:
             ranges = self.lidar.scan(self._data, self._lidar_rng)
             ekf.correct(ranges)
@@ -121,7 +140,17 @@ class Onboard:
             if self.keep_scans:
                 self.scans.append((t, ranges, ekf.state, ekf.P[:3, :3].copy()))
         x = ekf.x
-        return float(x[0]), float(x[1]), float(x[2])
+        xh, yh, th = float(x[0]), float(x[1]), float(x[2])
+        if k != self._k_imu:  # carry the mean to this step
+            ds = self._v * (k - self._k_imu) * self._dt
+            dth = (self._omega - float(x[3])) * (k - self._k_imu) * self._dt
+            th_m = th + 0.5 * dth
+            xh += ds * math.cos(th_m)
+            yh += ds * math.sin(th_m)
+            th += dth
+            if not -math.pi < th <= math.pi:
+                th = wrap_angle(th)
+        return xh, yh, th
 
     def counts(self) -> dict[str, int]:
         """The run's counters (the EKF's, ``FusedEKF.counts``)."""
