@@ -149,3 +149,25 @@ def test_rerun_shows_the_map_the_scan_and_the_fused_ellipse(tmp_path: Path) -> N
                                                           is_static=False).to_chunks()
                if c.entity_path == "/world/ekf"]
     assert ellipse
+
+
+@pytest.mark.slow
+def test_a_shove_is_flagged_as_slip_and_the_lidar_pulls_the_estimate_back() -> None:
+    """arena_square_shove (100 N sideways for 0.2 s at 10 s): the wheels slip and the chassis
+    turns, the odometry-gyro yaw-rate gap flags slip; 4 s later the fused estimate is back
+    within 1 cm while dead reckoning on the same sensors (every scan refused) stays > 3 cm
+    off (measured: 0.2 mm against 6.1 cm at 16 s)."""
+    def run(extra: list[str]) -> tuple[float, dict[str, int]]:
+        r = loop.run(scenario.load("arena_square_shove", ["duration=14", *extra]),
+                     trace_every=0.01)
+        tr = r.trace
+        return float(np.hypot(tr["x_hat"][-1] - tr["x"][-1],
+                              tr["y_hat"][-1] - tr["y"][-1])), r.counts
+
+    err, counts = run([])
+    assert counts["slip_events"] >= 1 and counts["slip_samples"] >= 10
+    assert err < 0.01
+    err_odo, counts_odo = run(["fused.min_beams=1000000", "fused.reacquire_after=0"])
+    assert counts_odo["lidar_updates"] == 0 and err_odo > 0.03
+    quiet = loop.run(scenario.load("arena_square", ["duration=14"]))
+    assert quiet.counts["slip_events"] == 0  # no false alarm on the nominal square
