@@ -63,7 +63,8 @@ TODAY_DEFAULTS: dict[str, Any] = {
 }
 
 # the words a unit may be made of (SI and the thesis's); "1/s", "N m/A", "m, m, rad" ...
-UNIT_WORDS = {"s", "m", "rad", "Hz", "N", "kg", "V", "A", "ohm"}
+UNIT_WORDS = {"s", "m", "rad", "Hz", "N", "kg", "V", "A", "ohm",
+              "deg", "%"}  # ground.ramp.angle, ground.worn_wheel.percent (issue 16)
 
 
 def _types(value: Any) -> Any:
@@ -117,6 +118,7 @@ def test_every_key_has_a_unit_and_a_doc() -> None:
                         if k.rule.type_name == "number" and k.unit == UNITLESS}
     assert unitless_numbers == {"ekf.gate", "faults.dropout_probability",
                                 "faults.outlier_probability", "caster.rolling_resistance",
+                                "ground.patch.mu",
                                 *(f"gains.{c}.k_{b}_ratio" for c in ("absmc", "abfsmc")
                                   for b in ("min", "max"))}
 
@@ -168,6 +170,9 @@ def _outside(key: Key) -> list[Any]:
         return [1 - 1e-9, 0.0]
     if rng == ">= 0 each":
         return [[0.0, 0.0, -1e-9], [0.1, 0.1]]
+    if rng in ("(0, 90)", "(0, 50)"):  # ground.ramp.angle [deg], ground.worn_wheel.percent
+        top = float(rng[4:-1])
+        return [0.0, -1e-9, top, top + 1e-6]
     if " | " in rng:  # one of some words
         return ["no_such_word"]
     raise AssertionError(f"{key.path}: range {rng!r} has no test here")

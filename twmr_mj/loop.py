@@ -383,8 +383,11 @@ def build(sc: Scenario, *, trace_every: float | None = None,
 def _make_plant(sc: Scenario, params: RobotParams, physics: str) -> RobotPlant:
     plant: RobotPlant
     if physics == "mujoco":
-        plant = Plant(params)
+        plant = Plant(params, ground=sc.ground)  # [ground] (issue 16): this plant only
     elif physics == "analytic":
+        if sc.ground is not None:
+            raise ValueError("a scenario with [ground] needs physics = mujoco (the analytic "
+                             "plant has a flat floor)")
         plant = AnalyticPlant(params, "simplified", sc.physics_dt)
     else:
         raise ValueError(f"physics = {physics!r}: expected mujoco or analytic")

@@ -15,6 +15,7 @@ import copy
 import functools
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -23,6 +24,9 @@ from numpy.typing import NDArray
 from twmr_mj import paths
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.params import RobotParams
+
+if TYPE_CHECKING:
+    from twmr_mj.ground import Ground
 
 MODEL_DIR = paths.models_dir() / "twmr"
 SCENE_XML = MODEL_DIR / "scene.xml"
@@ -35,14 +39,15 @@ class PhysicsError(RuntimeError):
 
 
 def build_spec(params: RobotParams, scene: Path = SCENE_XML, *,
-               textures: bool = False) -> mujoco.MjSpec:
+               textures: bool = False, ground: Ground | None = None) -> mujoco.MjSpec:
     """The scene's spec with ``params`` applied (masses, inertias, geometry, motors).
 
     The scene's textures (skybox, floor checker: the Menagerie look for MuJoCo's viewer) are
     dropped unless ``textures``: nothing here renders with MuJoCo, they change no physics
     field (tests/test_plant.py steps both models bit for bit), and generating them is 22 of
     the 23 ms a compile takes (0.4 ms without), which a sweep of drawn plants or a per-run
-    pool pays once per run."""
+    pool pays once per run. ``ground`` (a scenario's ``[ground]``, twmr_mj.ground) adds its
+    patch, ramp, bump, payload and worn wheel last."""
     p = params
     spec = mujoco.MjSpec.from_file(str(scene))
     if not textures:
@@ -82,6 +87,10 @@ def build_spec(params: RobotParams, scene: Path = SCENE_XML, *,
         from twmr_mj.swivel import add_swivel_caster
 
         add_swivel_caster(spec, p)
+    if ground is not None:  # unfamiliar ground (issue 16): the MuJoCo plant only
+        from twmr_mj.ground import apply
+
+        apply(spec, ground, p)
     return spec
 
 
@@ -93,24 +102,27 @@ def _drop_textures(spec: mujoco.MjSpec) -> None:
         material.textures = [""] * len(material.textures)
 
 
-def build_model(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjModel:
-    """Compile the scene with ``params`` applied (a fresh model the caller may modify)."""
-    return copy.copy(_compiled(params, scene))
+def build_model(params: RobotParams, scene: Path = SCENE_XML,
+                ground: Ground | None = None) -> mujoco.MjModel:
+    """Compile the scene with ``params`` (and ``ground``) applied (a fresh model the caller
+    may modify)."""
+    return copy.copy(_compiled(params, scene, ground))
 
 
-def compiled_model(params: RobotParams, scene: Path = SCENE_XML) -> mujoco.MjModel:
+def compiled_model(params: RobotParams, scene: Path = SCENE_XML,
+                   ground: Ground | None = None) -> mujoco.MjModel:
     """The cached compiled model for ``params``, shared: read it, never modify it (use
     :func:`build_model` for a model of your own). A copy costs a few ms; the batch engine
     reads about 500 fields of one model per drawn plant."""
-    return _compiled(params, scene)
+    return _compiled(params, scene, ground)
 
 
 @functools.lru_cache(maxsize=32)
-def _compiled(params: RobotParams, scene: Path) -> mujoco.MjModel:
+def _compiled(params: RobotParams, scene: Path, ground: Ground | None = None) -> mujoco.MjModel:
     """One compile per parameter set and process (compiling costs ~0.4 ms without the
     textures, a copy less: it matters for PSO and sweeps that run thousands of short
     simulations)."""
-    return build_spec(params, scene).compile()
+    return build_spec(params, scene, ground=ground).compile()
 
 
 class Plant:
@@ -119,11 +131,14 @@ class Plant:
     Args:
         params: physical parameters applied to the MJCF model at load.
         scene: path of the scene file (default ``models/twmr/scene.xml``).
+        ground: unfamiliar ground (twmr_mj.ground), None for the flat floor.
     """
 
-    def __init__(self, params: RobotParams | None = None, scene: Path = SCENE_XML) -> None:
+    def __init__(self, params: RobotParams | None = None, scene: Path = SCENE_XML,
+                 ground: Ground | None = None) -> None:
         self.params = params or RobotParams()
-        self.model = build_model(self.params, scene)
+        self.ground = ground
+        self.model = build_model(self.params, scene, ground)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._root_qpos = m.jnt_qposadr[m.joint("root").id]

@@ -24,6 +24,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from twmr_mj import ground as ground_mod
 from twmr_mj import paths, plugins, references
 from twmr_mj import robot as robot_mod
 from twmr_mj import scenario_schema as schema
@@ -82,6 +83,7 @@ class Scenario:
         dict(DEFAULTS["faults"])))
     robot: robot_mod.Robot | None = None  # None: the thesis's robot, RobotParams()
     caster: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    ground: ground_mod.Ground | None = None  # [ground] (issue 16): the MuJoCo plant only
 
     def nominal_params(self) -> RobotParams:
         """The robot's parameters: the controllers' model (``plant_change`` not applied), with
@@ -131,6 +133,7 @@ class Scenario:
             # goes inline, so that a worker without the file system rebuilds it
             **({} if self.robot is None else {"robot": robot_mod.robot_to_dict(self.robot)}),
             **({"caster": dict(self.caster)} if self.caster else {}),  # as before without one
+            **({"ground": self.ground.as_dict()} if self.ground else {}),  # (issue 16)
         }
 
 
@@ -312,6 +315,10 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
     data = _merge(base, {k: v for k, v in raw.items() if k != "gains_file"})
     loaded = from_dict(data, where)
     _warn_if_cut(text, where)  # only for a file that loads: a refused one gets one line
+    if loaded.ground is not None:  # a ramp the motors cannot climb: warned, run anyway
+        climb = ground_mod.climb_warning(loaded.ground, loaded.plant_params(), where)
+        if climb is not None:
+            warnings.warn(ScenarioWarning(climb), stacklevel=2)
     return loaded
 
 
@@ -369,6 +376,18 @@ def _robot_of(value: Any, where: str) -> robot_mod.Robot | None:
         if isinstance(value, str):  # the robot file's own line, said to be the scenario's key
             message = f"{where}: key 'robot': {message}"
         raise ScenarioError(message) from None
+
+
+def _ground_of(table: Mapping[str, Any] | None, where: str) -> ground_mod.Ground | None:
+    """The ``[ground]`` table as a Ground, checked against the scene's floor."""
+    ground = ground_mod.from_table(table)
+    if ground is not None:
+        scene = paths.models_dir() / "twmr" / "scene.xml"  # plant.SCENE_XML
+        try:
+            ground_mod.check_inside(ground, ground_mod.floor_half_extent(scene), where)
+        except ground_mod.GroundError as exc:
+            raise ScenarioError(str(exc)) from None
+    return ground
 
 
 def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
@@ -429,6 +448,7 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         faults=MappingProxyType({k: float(v) for k, v in data["faults"].items()}),
         robot=robot,
         caster=MappingProxyType({k: v if k == "kind" else float(v) for k, v in caster.items()}),
+        ground=_ground_of(data.get("ground"), where),
     )
     try:
         scenario.make_reference()

@@ -144,6 +144,55 @@ _ADAPTIVE = (*_adaptive("absmc", "bsmc", "k"), *_adaptive("abfsmc", "bfsmc", "k_
 ADAPTIVE_BASE = {"absmc": "bsmc", "abfsmc": "bfsmc"}
 """The adaptive controllers' base: its [gains.<base>] table (and gains file) gives K0."""
 
+_ANGLE = Rule("number", NUMBER, "a number in (0, 90) deg", lambda x: bool(0 < x < 90),
+              "(0, 90)")
+_PERCENT = Rule("number", NUMBER, "a number in (0, 50) %", lambda x: bool(0 < x < 50), "(0, 50)")
+
+
+def _ground_keys() -> tuple[Key, ...]:
+    """[ground.*] (issue 16, twmr_mj.ground): every key optional, its default in brackets
+    (twmr_mj.ground's dataclasses)."""
+    def k(path: str, rule: Rule, unit: str, doc: str) -> Key:
+        return Key(f"ground.{path}", rule, ABSENT, unit, doc)
+
+    return (
+        _t("ground", "unfamiliar ground (issue 16, twmr_mj.ground): changes the MuJoCo plant "
+                     "only, the controllers keep the nominal model; each variant optional"),
+        _t("ground.patch", "a low-friction rectangle (axis-aligned; the driven wheels slip)"),
+        k("patch.x", ANY_NUMBER, "m", "centre x [0]"),
+        k("patch.y", ANY_NUMBER, "m", "centre y [0]"),
+        k("patch.length", POSITIVE, "m", "size along x [1]; inside the scene's floor"),
+        k("patch.width", POSITIVE, "m", "size along y [1]"),
+        k("patch.mu", NONNEG, UNITLESS, "sliding friction of the wheel contact [0.1]"),
+        _t("ground.ramp", "a trapezoidal hill: up-slope, flat top, down-slope"),
+        k("ramp.x", ANY_NUMBER, "m", "centre x [0]"),
+        k("ramp.y", ANY_NUMBER, "m", "centre y [0]"),
+        k("ramp.yaw", ANY_NUMBER, "rad", "heading it climbs along [0]"),
+        k("ramp.angle", _ANGLE, "deg", "slope; steeper than the stall torque holds is warned "
+                                       "(run anyway) [5]"),
+        k("ramp.height", POSITIVE, "m", "height of the flat top [0.05]"),
+        k("ramp.top_length", NONNEG, "m", "length of the flat top [0.5]"),
+        k("ramp.width", POSITIVE, "m", "width across [1]"),
+        _t("ground.bump", "a threshold: a box with a sharp edge"),
+        k("bump.x", ANY_NUMBER, "m", "centre x [0]"),
+        k("bump.y", ANY_NUMBER, "m", "centre y [0]"),
+        k("bump.yaw", ANY_NUMBER, "rad", "heading of its length [0]"),
+        k("bump.height", POSITIVE, "m", "height [0.01]"),
+        k("bump.length", POSITIVE, "m", "length along yaw [0.05]"),
+        k("bump.width", POSITIVE, "m", "width across [1]"),
+        _t("ground.payload", "a mass fixed to the chassis (shifts the CoM)"),
+        k("payload.mass", POSITIVE, "kg", "mass [2]"),
+        k("payload.x", ANY_NUMBER, "m", "position ahead of the axle midpoint A [0.1]"),
+        k("payload.y", ANY_NUMBER, "m", "position to the left of A [0]"),
+        k("payload.z", ANY_NUMBER, "m", "height above A [0.05]"),
+        _t("ground.worn_wheel", "one wheel's radius smaller by a percentage"),
+        k("worn_wheel.side", one_of(("right", "left")), UNITLESS, "which wheel [right]"),
+        k("worn_wheel.percent", _PERCENT, "%", "radius R (1 - percent / 100) [1]"),
+    )
+
+
+_GROUND = _ground_keys()
+
 SCHEMA: tuple[Key, ...] = (
     Key("name", TEXT, "unnamed", UNITLESS, "the scenario's name"),
     Key("description", TEXT, "", UNITLESS, "one line on what it shows"),
@@ -268,6 +317,7 @@ SCHEMA: tuple[Key, ...] = (
         ("mass", "kg", "swivel: fork and wheel, inside the robot's mass [0.1]"),
         ("rolling_resistance", UNITLESS, "swivel: rolling-resistance coefficient c_rr [0.015]"),
         ("swivel_damping", "N m s/rad", "swivel: swivel bearing damping [1e-4]"))),
+    *_GROUND,
     _t("friction", "Coulomb friction torque on each wheel (5.4.4.3)"),
     _nonneg("friction.right", 0.0, "N m", "right wheel"),
     _nonneg("friction.left", 0.0, "N m", "left wheel"),

@@ -169,6 +169,10 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
     if physics != "mujoco":
         raise BatchInputError(f"physics = {physics!r}: the batch engine runs the MuJoCo plant "
                               "only; use loop.run(physics='analytic') for the analytic one")
+    grounded = [i for i, sc in enumerate(scs) if sc.ground is not None]
+    if grounded:  # its model is built from RobotParams alone (tuning.batch: the pool)
+        raise BatchInputError(f"scenario {scs[grounded[0]].name!r} has a [ground] table, "
+                              "which the batch engine does not build; run it on the pool")
     if plant_params is None or isinstance(plant_params, RobotParams):
         pps = [plant_params or sc.plant_params() for sc in scs]
     else:
