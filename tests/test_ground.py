@@ -378,3 +378,23 @@ def test_a_slope_beyond_the_stall_torque_is_warned_with_the_numbers(tmp_path: Pa
 def test_build_model_caches_per_ground() -> None:
     g = Ground(bump=Bump())
     assert build_model(P, ground=g).ngeom == build_model(P).ngeom + 1
+
+
+def test_ground_experiments_are_in_the_study_when_named() -> None:
+    from twmr_mj import reproduce
+    from twmr_mj.study import core
+    from twmr_mj.study import experiments as exps
+
+    default = core.StudyConfig(n_offsets=2, n_seeds=2).validate().experiments
+    assert not set(default) & exps.OPT_IN  # neither the default study nor reproduce
+    assert not set(reproduce.experiments()) & exps.OPT_IN
+    assert set(exps.available(opt_in=True)) >= exps.OPT_IN == {
+        f"ground_{k}" for k in ("slip", "ramp", "bump", "payload", "worn_wheel")}
+    plan = core.plan_study(core.StudyConfig(experiments=("ground_bump",), n_offsets=2,
+                                            n_seeds=2, quick=True, pareto=False,
+                                            discretisation=False))
+    assert len(plan.tasks) == 2 * len(plan.design.draws())  # both controllers, same draws
+    assert all(t.scenario["ground"]["bump"]["height"] == 0.01 for t in plan.tasks)
+    by_c = {c: [(t.scenario["seed"], t.scenario["initial_offset"]) for t in plan.tasks
+                if t.tag[3] == c] for c in ("bsmc", "bfsmc")}
+    assert by_c["bsmc"] == by_c["bfsmc"]

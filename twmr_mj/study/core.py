@@ -144,8 +144,8 @@ class StudyConfig:
 
     def validate(self) -> StudyConfig:
         """The config with the default experiment list filled in; StudyError otherwise."""
-        avail = exps.available()
-        names = self.experiments or tuple(avail)
+        avail = exps.available(opt_in=True)  # the ground_* experiments when named (issue 16)
+        names = self.experiments or tuple(exps.available())
         unknown = [n for n in names if n not in avail]
         if unknown:
             hint = did_you_mean(unknown[0], avail) if len(unknown) == 1 else ""

@@ -90,19 +90,34 @@ _ALL: tuple[StudyExperiment, ...] = (
                     "Not in the thesis (a physical counterpart of eq 5.5)"),
 )
 
-EXPERIMENTS: dict[str, StudyExperiment] = {e.name: e for e in _ALL}
+_GROUND_CLAIM = "Not in the thesis (its future work: ground that is not ideal, issue 16)"
+_GROUND: tuple[StudyExperiment, ...] = tuple(
+    StudyExperiment(f"ground_{k}", f"ground_{k}", (), title, "not in the thesis", None,
+                    _GROUND_CLAIM)
+    for k, title in (("slip", "Circle over a low-friction patch (mu 0.02)"),
+                     ("ramp", "Circle over a 5 deg, 5 cm hill"),
+                     ("bump", "Circle over a 1 cm threshold"),
+                     ("payload", "Circle with a 3 kg payload off-centre"),
+                     ("worn_wheel", "Square with the right wheel worn 2 %")))
+OPT_IN = frozenset(e.name for e in _GROUND)
+"""Experiments a study runs only when named (``--experiments``): not chapter 5, so neither the
+default study nor ``reproduce`` (whose analytic plant has no ground) runs them."""
+
+EXPERIMENTS: dict[str, StudyExperiment] = {e.name: e for e in (*_ALL, *_GROUND)}
 """Every experiment the study knows, available or not (see :func:`available`)."""
 
 
-def available() -> dict[str, StudyExperiment]:
-    """The experiments whose scenario file exists, in registry order (the default study)."""
+def available(opt_in: bool = False) -> dict[str, StudyExperiment]:
+    """The experiments whose scenario file exists, in registry order (the default study);
+    with ``opt_in`` also those of :data:`OPT_IN` (which a study runs when named)."""
     present = set(scenario.list_scenarios())
-    return {k: e for k, e in EXPERIMENTS.items() if e.scenario in present}
+    return {k: e for k, e in EXPERIMENTS.items()
+            if e.scenario in present and (opt_in or k not in OPT_IN)}
 
 
 def get(name: str) -> StudyExperiment:
     """An available experiment by name; ValueError (one line) naming the choices otherwise."""
-    avail = available()
+    avail = available(opt_in=True)
     if name not in avail:
         raise ValueError(f"unknown experiment {name!r}; expected one of {', '.join(avail)}")
     return avail[name]
