@@ -398,3 +398,71 @@ def test_ground_experiments_are_in_the_study_when_named() -> None:
     by_c = {c: [(t.scenario["seed"], t.scenario["initial_offset"]) for t in plan.tasks
                 if t.tag[3] == c] for c in ("bsmc", "bfsmc")}
     assert by_c["bsmc"] == by_c["bfsmc"]
+
+
+def test_eval_ground_slip_flags_a_synthetic_trace() -> None:
+    """tools/eval_ground.py's slip check: wheel odometry against the true motion."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "eval_ground.py"
+    spec = importlib.util.spec_from_file_location("eval_ground", path)
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    dt, v, th = 0.01, 0.5, 0.3
+    t = np.arange(0, 1.0 + dt / 2, dt)
+    s = v * t
+    lat = np.where(t > 0.8, 0.05 * (np.minimum(t, 0.9) - 0.8), 0.0)  # side slip 0.8-0.9 s
+    x, y = s * math.cos(th) - lat * math.sin(th), s * math.sin(th) + lat * math.cos(th)
+    spin = np.where(t > 0.4, np.minimum(t, 0.6) - 0.4, 0.0) * v  # the wheels 2x in 0.4-0.6 s
+    phi = (s + spin) / P.R
+    trace = {"t": t, "x": x, "y": y, "theta": np.full_like(t, th), "phi_r": phi,
+             "phi_l": phi}
+    out = tool.slip_flags(trace, P, 0.05, 0.02, 0.2)
+    assert out["slip_s"] == pytest.approx(0.3)
+    assert out["slip_first"] == pytest.approx(0.41) and out["slip_last"] == pytest.approx(0.9)
+    trace["phi_r"] = s / P.R  # both wheels true: nothing flagged but the side slip
+    trace["phi_l"] = s / P.R
+    out = tool.slip_flags(trace, P, 0.05, 0.02, 0.2)
+    assert out["slip_s"] == pytest.approx(0.1) and out["slip_first"] == pytest.approx(0.81)
+    trace["phi_r"] = (s + 0.5 * spin) / P.R  # one wheel ahead: a yaw-rate slip too
+    assert tool.slip_flags(trace, P, 1.0, 1.0, 0.2)["slip_s"] == pytest.approx(0.2)
+
+
+def test_a_ramp_or_bump_under_the_start_is_refused(tmp_path: Path) -> None:
+    """The circle starts at A = (1, 0) + offset (-0.1, 0.1) = (0.9, 0.1), heading pi/2 + 0.2:
+    wheels 0.2 m to either side of A, the caster 0.25 m ahead."""
+    for table, key in (("[ground.bump]\nx = 0.9\ny = 0.1\nlength = 0.5\nwidth = 0.5\n",
+                        "ground.bump"),
+                       ("[ground.ramp]\nx = 1.1\n", "ground.ramp")):
+        path = _write(tmp_path, "trajectory = 'circle'\n" + table)
+        code, err = _cli(path)
+        assert code == 2, err
+        assert len(err.strip().splitlines()) == 1 and key in err and "starts on it" in err
+    # a 0.3 m bump under A, between the wheels and behind the caster: clear
+    scenario.load(str(_write(tmp_path, "trajectory = 'circle'\n[ground.bump]\nx = 0.9\n"
+                                       "y = 0.1\nlength = 0.3\nwidth = 0.3\n")))
+    th = 0.4
+    caster = (P.caster_x * math.cos(th), P.caster_x * math.sin(th))
+    for dx, dy in ((0.0, 0.0), (-math.sin(th) * P.L, math.cos(th) * P.L),
+                   (math.sin(th) * P.L, -math.cos(th) * P.L), caster):
+        small = Ground(bump=Bump(x=dx, y=dy, length=0.02, width=0.02))
+        if (dx, dy) == (0.0, 0.0):
+            ground.check_start(small, (0.0, 0.0, th), P, "f")
+        else:
+            with pytest.raises(ground.GroundError, match="starts on it"):
+                ground.check_start(small, (0.0, 0.0, th), P, "f")
+    # a long thin threshold: across the wheels' line it is under them, turned it is not
+    sill = Bump(x=0.0, y=0.0, yaw=0.0, length=1.0, width=0.02)  # along x
+    with pytest.raises(ground.GroundError, match="starts on it"):
+        ground.check_start(Ground(bump=sill), (0.0, 0.0, math.pi / 2), P, "f")  # wheels on x
+    turned = Bump(x=0.1, y=0.0, yaw=math.pi / 2, length=1.0, width=0.02)  # along y at x 0.1
+    ground.check_start(Ground(bump=turned), (0.0, 0.0, math.pi / 2), P, "f")
+    with pytest.raises(ground.GroundError, match="starts on it"):  # the caster at (0, 0.25)
+        ground.check_start(Ground(bump=Bump(x=0.0, y=0.25, yaw=0.3, length=0.05,
+                                            width=0.02)), (0.0, 0.0, math.pi / 2), P, "f")
+    # turned 45 deg: the sill along x = y lies under both wheels of a robot heading 135 deg
+    diagonal = Bump(x=0.0, y=0.0, yaw=math.pi / 4, length=0.45, width=0.02)
+    with pytest.raises(ground.GroundError, match="starts on it"):
+        ground.check_start(Ground(bump=diagonal), (0.0, 0.0, 3 * math.pi / 4), P, "f")
+    ground.check_start(Ground(bump=diagonal), (0.0, 0.0, math.pi / 4), P, "f")  # along it

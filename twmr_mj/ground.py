@@ -234,6 +234,41 @@ def check_inside(ground: Ground, half_extent: tuple[float, float] | None, where:
                     f"{name} on the floor")
 
 
+def _inside(px: float, py: float, x: float, y: float, yaw: float, length: float,
+            width: float) -> bool:
+    c, s = math.cos(yaw), math.sin(yaw)
+    a, b = c * (px - x) + s * (py - y), -s * (px - x) + c * (py - y)
+    return abs(a) <= length / 2 and abs(b) <= width / 2
+
+
+def check_start(ground: Ground, pose: tuple[float, float, float], params: RobotParams,
+                where: str) -> None:
+    """The robot's start (its two wheel contacts and the caster at ``pose``) off the ramp
+    and the bump: the plant starts it level on the floor, which would put it inside them.
+
+    Raises:
+        GroundError: ``{where}: key 'ground.ramp': the robot starts on it ...``.
+    """
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    points = [(x - s * params.L, y + c * params.L), (x + s * params.L, y - c * params.L),
+              (x + c * params.caster_x, y + s * params.caster_x)]
+    items = []
+    if ground.ramp is not None:
+        r = ground.ramp
+        items.append(("ramp", r.x, r.y, r.yaw, *r.footprint))
+    if ground.bump is not None:
+        b = ground.bump
+        items.append(("bump", b.x, b.y, b.yaw, b.length, b.width))
+    for name, gx, gy, yaw, length, width in items:
+        for px, py in points:
+            if _inside(px, py, gx, gy, yaw, length, width):
+                raise GroundError(
+                    f"{where}: key 'ground.{name}': the robot starts on it (a wheel or the "
+                    f"caster at ({px:.3g}, {py:.3g}) m, start pose x {x:.3g} m, y {y:.3g} m); "
+                    f"expected it clear of the start (the robot starts level on the floor)")
+
+
 def climb_torque(ground: Ground, params: RobotParams) -> float:
     """Wheel torque [N m] per wheel that holds the robot on the ramp's slope at rest:
     (m + payload) g sin(angle) R / 2 (0 without a ramp)."""

@@ -451,7 +451,15 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
         ground=_ground_of(data.get("ground"), where),
     )
     try:
-        scenario.make_reference()
+        ref = scenario.make_reference()
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: key 'trajectory_params': {exc}") from None
+    if scenario.ground is not None:  # the start clear of a ramp or bump (issue 16)
+        pose = tuple(r + o for r, o in zip(ref.initial_pose(), scenario.initial_offset,
+                                           strict=True))
+        try:
+            ground_mod.check_start(scenario.ground, pose,  # type: ignore[arg-type]
+                                   scenario.plant_params(), where)
+        except ground_mod.GroundError as exc:
+            raise ScenarioError(str(exc)) from None
     return scenario
