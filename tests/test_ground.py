@@ -466,3 +466,13 @@ def test_a_ramp_or_bump_under_the_start_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ground.GroundError, match="starts on it"):
         ground.check_start(Ground(bump=diagonal), (0.0, 0.0, 3 * math.pi / 4), P, "f")
     ground.check_start(Ground(bump=diagonal), (0.0, 0.0, math.pi / 4), P, "f")  # along it
+
+
+def test_compare_runs_a_ground_scenario() -> None:
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        code = cli.main(["compare", "ground_slip", "--duration", "0.05"])
+    assert code == 0, err.getvalue()
+    text = out.getvalue()
+    assert "ground_slip" in text
+    assert all(f"{c} (ours)" in text for c in ("bsmc", "bfsmc", "pi"))

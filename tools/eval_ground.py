@@ -175,13 +175,52 @@ def main(argv: list[str] | None = None) -> int:
                     row[f"ratio_{m}"] = float(g[both].mean() / f[both].mean()) \
                         if both.any() and f[both].mean() else math.nan
             summary[f"{name}/{c}"] = row
+    versus = _versus_bsmc(res, draws, clusters, [n for n in names if n in VARIANTS], rng)
     _print(summary, names)
+    _print_versus(versus)
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"design": design.as_dict(), "summary": summary,
+            json.dump({"design": design.as_dict(), "summary": summary, "versus_bsmc": versus,
                        "runs": [{"scenario": k[0], "controller": k[1], "draw": k[2], **v}
                                 for k, v in res.items()]}, fh, indent=1, default=float)
     return 0
+
+
+def _versus_bsmc(res: dict[tuple[str, str, int], dict[str, Any]], draws: list[Any],
+                 clusters: np.ndarray, names: list[str], rng: np.random.Generator
+                 ) -> dict[str, Any]:
+    """Which controller degrades more: per draw, (ground - flat) of BFSMC or PI minus that of
+    BSMC, over the draws where all four runs completed; mean and cluster-bootstrap CI."""
+    out: dict[str, Any] = {}
+    for name in names:
+        flat = VARIANTS[name]
+        for c in ("bfsmc", "pi"):
+            ok = np.array([not any(res[(n, k, d.index)]["failure"] for n in (name, flat)
+                                   for k in ("bsmc", c)) for d in draws])
+            row: dict[str, Any] = {"pairs": int(ok.sum())}
+            for m in ("rms", "ss_rms", "ss_max", "effort"):
+                deg = {k: np.array([res[(name, k, d.index)]["metrics"][m]
+                                    - res[(flat, k, d.index)]["metrics"][m] for d in draws])
+                       for k in ("bsmc", c)}
+                diff = (deg[c] - deg["bsmc"])[ok]
+                ci = cluster_bootstrap(diff, clusters[ok], rng) if ok.sum() > 1 \
+                    else (math.nan, math.nan)
+                row[m] = (float(diff.mean()) if diff.size else math.nan, *ci)
+            out[f"{name}/{c}"] = row
+    return out
+
+
+def _print_versus(versus: dict[str, Any]) -> None:
+    print("\ndegradation against BSMC's, paired ((ground - flat) of the controller minus BSMC's; "
+          "< 0: degrades less than BSMC; errors in mm)")
+    for key, r in versus.items():
+        cells = []
+        for m in ("rms", "ss_rms", "ss_max"):
+            d, lo, hi = r[m]
+            cells.append(f"{m} {1e3 * d:+.2f} [{1e3 * lo:+.2f}, {1e3 * hi:+.2f}]")
+        d, lo, hi = r["effort"]
+        cells.append(f"effort {d:+.2f} [{lo:+.2f}, {hi:+.2f}]")
+        print(f"{key:<26} pairs {r['pairs']}: " + "; ".join(cells))
 
 
 def _print(summary: dict[str, Any], names: list[str]) -> None:
