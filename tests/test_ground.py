@@ -284,21 +284,34 @@ def test_ground_runs_only_on_the_mujoco_plant(tmp_path: Path) -> None:
         loop.build(sc, physics="analytic")
 
 
-def test_the_batch_engine_refuses_ground_and_the_pool_takes_it(tmp_path: Path) -> None:
-    from twmr_mj.lockstep import BatchInputError, run_batch
-    from twmr_mj.tuning import batch
-
-    sc = scenario.load(str(_write(tmp_path, GROUND_TOML)))
-    with pytest.raises(BatchInputError, match="ground"):
-        run_batch([sc])
-    task = batch.RunTask(scenario=sc.as_dict(), tag="g")
-    plain = batch.RunTask(scenario=scenario.load("circle").as_dict(), tag="c")
-    assert not batch._builtin_controller(task) and batch._builtin_controller(plain)
-    with batch.open_executor(1, None) as ex:
-        out = batch._map_outcomes(ex, [task], engine="batch")
+def test_the_batch_engine_runs_ground_bit_for_bit() -> None:
+    """Every ground scenario (8 s: past the feature at ~4-6 s) in one run_batch call with the
+    flat circle and square: run_batch groups them by [ground] (one Batch each: a different
+    model structure) and each run equals the scalar loop's bit for bit."""
     import json
 
-    assert json.dumps(out[0].metrics) == json.dumps(batch.run_task(task).metrics)  # NaN too
+    from twmr_mj.lockstep import run_batch
+    from twmr_mj.tuning import batch
+
+    names = ["circle", "square", *(f"ground_{k}" for k in
+                                   ("slip", "ramp", "bump", "payload", "worn_wheel"))]
+    scs = [scenario.load(n, [f"controller={c}", "duration=8.0"])
+           for n in names for c in ("bsmc", "pi")]
+    # a drawn plant on the patch: its per-simulation fields (the wheel geoms' radius, indexed
+    # after the patch geom) come from the model with the ground
+    scs.append(scenario.load("ground_slip", ["duration=8.0", "plant_change.R=0.076"]))
+    res = run_batch(scs, nsim=64)
+    for sc, r in zip(scs, res, strict=True):
+        ref = loop.run(sc, raise_on_stop=False)
+        assert json.dumps(r.metrics) == json.dumps(ref.metrics), (sc.name, sc.controller)
+        assert r.counts == ref.counts, sc.name
+    by = {(sc.name, sc.controller): r.metrics["ss_max"] for sc, r in zip(scs, res, strict=True)}
+    assert by[("ground_slip", "bsmc")] > 10 * by[("circle", "bsmc")]  # not the flat model
+    task = batch.RunTask(scenario=scs[4].as_dict(), tag="g")
+    assert batch._builtin_controller(task)  # the batch path of tuning.batch takes it
+    with batch.open_executor(1, None) as ex:
+        out = batch._map_outcomes(ex, [task], engine="batch")
+    assert json.dumps(out[0].metrics) == json.dumps(batch.run_task(task).metrics)
 
 
 # ---- bad input -------------------------------------------------------------------------------

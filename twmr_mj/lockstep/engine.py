@@ -41,6 +41,7 @@ from mujoco.batch import MODEL_FIELDS, Batch, SimulationError
 
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.controllers.sliding import NominalModel
+from twmr_mj.ground import Ground
 from twmr_mj.lockstep import kernels
 from twmr_mj.lockstep.controllers import (
     BatchedBackstepping,
@@ -97,9 +98,11 @@ plant before the chunks run, which then read them again; each entry is a few sma
 
 
 @functools.lru_cache(maxsize=8)
-def _field_bytes(params: RobotParams) -> dict[str, tuple[tuple[int, ...], bytes]]:
-    """Every array field of ``params``'s compiled model: name -> (shape, bytes)."""
-    m = compiled_model(params)
+def _field_bytes(params: RobotParams, ground: Ground | None = None
+                 ) -> dict[str, tuple[tuple[int, ...], bytes]]:
+    """Every array field of ``params``'s compiled model (with ``ground``): name -> (shape,
+    bytes)."""
+    m = compiled_model(params, ground=ground)
     out = {}
     for name in dir(m):
         a = getattr(m, name, None)
@@ -109,7 +112,8 @@ def _field_bytes(params: RobotParams) -> dict[str, tuple[tuple[int, ...], bytes]
 
 
 @functools.lru_cache(maxsize=_FIELDS_CACHE_SIZE)
-def _model_fields(base: RobotParams, other: RobotParams) -> tuple[tuple[str, np.ndarray], ...]:
+def _model_fields(base: RobotParams, other: RobotParams, ground: Ground | None = None
+                  ) -> tuple[tuple[str, np.ndarray], ...]:
     """The model fields in which ``other``'s compiled model differs from ``base``'s, with
     ``other``'s values (read-only copies): one compile of ``other`` per pair, a bounded cache
     (a sweep draws a new plant per run; its controllers share it, one after the other).
@@ -117,9 +121,10 @@ def _model_fields(base: RobotParams, other: RobotParams) -> tuple[tuple[str, np.
     Raises BatchInputError if one of them cannot be given per-simulation values."""
     if other == base:
         return ()
-    m0, m1 = compiled_model(base), compiled_model(other)  # read only
+    m0 = compiled_model(base, ground=ground)  # read only; ground: a scenario's [ground]
+    m1 = compiled_model(other, ground=ground)
     out = []
-    for name, (shape, raw) in _field_bytes(base).items():
+    for name, (shape, raw) in _field_bytes(base, ground).items():
         b = getattr(m1, name)
         # equal bytes (most of the ~500 fields are), else numpy's test (NaN == NaN)
         if b.shape == shape and b.tobytes() == raw:
@@ -169,10 +174,6 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
     if physics != "mujoco":
         raise BatchInputError(f"physics = {physics!r}: the batch engine runs the MuJoCo plant "
                               "only; use loop.run(physics='analytic') for the analytic one")
-    grounded = [i for i, sc in enumerate(scs) if sc.ground is not None]
-    if grounded:  # its model is built from RobotParams alone (tuning.batch: the pool)
-        raise BatchInputError(f"scenario {scs[grounded[0]].name!r} has a [ground] table, "
-                              "which the batch engine does not build; run it on the pool")
     if plant_params is None or isinstance(plant_params, RobotParams):
         pps = [plant_params or sc.plant_params() for sc in scs]
     else:
@@ -181,13 +182,15 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
             raise BatchInputError(f"plant_params: {len(given)} sets for {len(scs)} scenarios")
         pps = [p or sc.plant_params() for p, sc in zip(given, scs, strict=True)]
     # groups that can share a Batch: same physics timestep, substeps and robot (the
-    # controllers' nominal model and the actuator constants are per chunk)
-    groups: dict[tuple[float, int, RobotParams], list[int]] = {}
+    # controllers' nominal model and the actuator constants are per chunk), and the same
+    # [ground] (its geoms and bodies change the model's structure)
+    groups: dict[tuple[float, int, RobotParams, Ground | None], list[int]] = {}
     for i, sc in enumerate(scs):
-        groups.setdefault((sc.physics_dt, sc.n_substeps, sc.nominal_params()), []).append(i)
+        key = (sc.physics_dt, sc.n_substeps, sc.nominal_params(), sc.ground)
+        groups.setdefault(key, []).append(i)
     for idx in groups.values():  # fail before anything runs
         for i in idx:
-            _model_fields(pps[idx[0]], pps[i])
+            _model_fields(pps[idx[0]], pps[i], scs[i].ground)
     results: list[BatchRunResult | None] = [None] * len(scs)
     for idx in groups.values():
         # contiguous slices per controller and reference inside a chunk
@@ -296,7 +299,8 @@ class _Chunk:
         self.dt = dt = sc0.control_dt
         if any(sc.control_dt != dt for sc in scs):
             raise BatchInputError("scenarios of one Batch need the same control_dt")
-        model = build_model(base)
+        self.ground = ground = sc0.ground  # one per chunk (run_batch groups by it)
+        model = build_model(base, ground=ground)
         if abs(model.opt.timestep - sc0.physics_dt) > 0:
             model.opt.timestep = sc0.physics_dt
         m = model
@@ -305,7 +309,7 @@ class _Chunk:
                                   for s in ("right", "left"))
         self.chassis = m.body("chassis").id
         b = self.b = Batch(model, n, nthread, persistent=True)
-        per_sim = [dict(_model_fields(base, p)) for p in pps]
+        per_sim = [dict(_model_fields(base, p, ground)) for p in pps]
         for name in sorted({f for fields in per_sim for f in fields}):
             arr = b.expand(name)
             for i, fields in enumerate(per_sim):

@@ -412,8 +412,7 @@ def _builtin_controller(task: RunTask) -> bool:
     from twmr_mj.scenario import DEFAULTS
 
     return plugins.on_batch_engine(str(task.scenario.get("controller",
-                                                         DEFAULTS["controller"]))) \
-        and not task.scenario.get("ground")  # [ground]: the pool (lockstep builds no ground)
+                                                         DEFAULTS["controller"])))
 
 
 def _split_map(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
