@@ -58,7 +58,7 @@ from twmr_mj.estimator import EKF
 from twmr_mj.frames import FRAME_FIELDS, FRAME_INDEX, Recorder, TraceRecorder
 from twmr_mj.metrics import MetricsAccumulator
 from twmr_mj.params import RobotParams
-from twmr_mj.plant import Plant
+from twmr_mj.plant import SCENE_XML, Plant
 from twmr_mj.plant_api import RobotPlant
 from twmr_mj.plugins import InnerLoop
 from twmr_mj.scenario import Scenario
@@ -397,8 +397,13 @@ def _onboard(sc: Scenario, plant: RobotPlant, nominal: RobotParams) -> Any:
 def _make_plant(sc: Scenario, params: RobotParams, physics: str) -> RobotPlant:
     plant: RobotPlant
     if physics == "mujoco":
-        plant = Plant(params, *(() if sc.scene == "plain" else (_scene_path(sc.scene),)))
+        # the scene (issue 16: plain or arena) and [ground] (issue 16): this plant only
+        scene = SCENE_XML if sc.scene == "plain" else _scene_path(sc.scene)
+        plant = Plant(params, scene, ground=sc.ground)
     elif physics == "analytic":
+        if sc.ground is not None:
+            raise ValueError("a scenario with [ground] needs physics = mujoco (the analytic "
+                             "plant has a flat floor)")
         plant = AnalyticPlant(params, "simplified", sc.physics_dt)
     else:
         raise ValueError(f"physics = {physics!r}: expected mujoco or analytic")

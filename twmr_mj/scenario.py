@@ -24,6 +24,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from twmr_mj import ground as ground_mod
 from twmr_mj import paths, plugins, references
 from twmr_mj import robot as robot_mod
 from twmr_mj import scenario_schema as schema
@@ -97,6 +98,8 @@ class Scenario:
         """The arena or the fused estimator: the issue-16 keys matter (and are in as_dict)."""
         return self.scene != "plain" or self.estimator == "fused"
 
+    ground: ground_mod.Ground | None = None  # [ground] (issue 16): the MuJoCo plant only
+
     def nominal_params(self) -> RobotParams:
         """The robot's parameters: the controllers' model (``plant_change`` not applied), with
         the scenario's ``[caster]`` (the controllers use none of its numbers)."""
@@ -148,6 +151,7 @@ class Scenario:
             **({"caster": dict(self.caster)} if self.caster else {}),  # as before without one
             # issue 16: the world, the robot's own sensors and the fused estimator
             "scene": self.scene, "fused": dict(self.fused),
+            **({"ground": self.ground.as_dict()} if self.ground else {}),  # (issue 16)
         }
 
 
@@ -329,6 +333,10 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
     data = _merge(base, {k: v for k, v in raw.items() if k != "gains_file"})
     loaded = from_dict(data, where)
     _warn_if_cut(text, where)  # only for a file that loads: a refused one gets one line
+    if loaded.ground is not None:  # a ramp the motors cannot climb: warned, run anyway
+        climb = ground_mod.climb_warning(loaded.ground, loaded.plant_params(), where)
+        if climb is not None:
+            warnings.warn(ScenarioWarning(climb), stacklevel=2)
     return loaded
 
 
@@ -391,6 +399,21 @@ def _robot_of(value: Any, where: str) -> robot_mod.Robot | None:
 def _numbers(table: Mapping[str, Any]) -> dict[str, float]:
     """A table of numbers with its integers kept as ints (counts) and the rest as floats."""
     return {k: v if isinstance(v, int) else float(v) for k, v in table.items()}
+
+
+def _ground_of(table: Mapping[str, Any] | None, scene_name: str, where: str
+               ) -> ground_mod.Ground | None:
+    """The ``[ground]`` table as a Ground, checked against the floor of the scenario's scene
+    (``scene.xml``, an infinite plane, or the arena's finite floor)."""
+    ground = ground_mod.from_table(table)
+    if ground is not None:
+        stem = "scene" if scene_name == "plain" else scene_name
+        scene = paths.models_dir() / "twmr" / f"{stem}.xml"
+        try:
+            ground_mod.check_inside(ground, ground_mod.floor_bounds(scene), where)
+        except ground_mod.GroundError as exc:
+            raise ScenarioError(str(exc)) from None
+    return ground
 
 
 def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
@@ -456,9 +479,18 @@ def from_dict(data: Mapping[str, Any], where: str = "<dict>") -> Scenario:
             k: MappingProxyType(_numbers({**DEFAULTS["sensors"][k], **sensors.get(k, {})}))
             for k in ROBOT_SENSOR_TABLES}),
         fused=MappingProxyType(_numbers({**DEFAULTS["fused"], **data.get("fused", {})})),
+        ground=_ground_of(data.get("ground"), str(data.get("scene", "plain")), where),
     )
     try:
-        scenario.make_reference()
+        ref = scenario.make_reference()
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: key 'trajectory_params': {exc}") from None
+    if scenario.ground is not None:  # the start clear of a ramp or bump (issue 16)
+        pose = tuple(r + o for r, o in zip(ref.initial_pose(), scenario.initial_offset,
+                                           strict=True))
+        try:
+            ground_mod.check_start(scenario.ground, pose,  # type: ignore[arg-type]
+                                   scenario.plant_params(), where)
+        except ground_mod.GroundError as exc:
+            raise ScenarioError(str(exc)) from None
     return scenario
