@@ -94,6 +94,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except RecordingWriteError as exc:
         print(f"twmr-mj: error: {exc}", file=sys.stderr)
+        if exc.stuck_threads:  # rerun's dead file sink would hang the exit (rerun_sink)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(1)
         return 1
     except BrokenPipeError:  # e.g. `twmr-mj validate | head`: the reader left, stop quietly
         devnull = os.open(os.devnull, os.O_WRONLY)

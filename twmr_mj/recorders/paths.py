@@ -30,7 +30,18 @@ class OutputPathError(ValueError):
 
 class RecordingWriteError(OSError):
     """A recording whose file could not be written during the run (a full disk, a file size
-    limit): one line naming the flag, the path, why, and what the ``.partial`` keeps."""
+    limit): one line naming the flag, the path, why, and what the ``.partial`` keeps.
+
+    ``stuck_threads``: a library thread (rerun's dead file sink) may block the interpreter's
+    exit; the CLI then ends the process with ``os._exit`` after printing the error."""
+
+    stuck_threads = False
+
+    @classmethod
+    def with_stuck_threads(cls, stuck: bool, message: str) -> RecordingWriteError:
+        exc = cls(message)
+        exc.stuck_threads = stuck
+        return exc
 
 
 def partial_path(path: Path) -> Path:
@@ -93,9 +104,9 @@ def _probe_writable(folder: Path, where: str) -> None:
     os.unlink(name)
 
 
-def why_write_failed(path: Path) -> str:
-    """A guess at why a file another thread wrote (rerun's) is short: the disk full, or the
-    process's file size limit reached; else the error rerun printed."""
+def write_stopped_by(path: Path) -> str | None:
+    """Why writes to ``path`` must fail now, if they must: its disk is full (under 1 MiB
+    free), or the process's file size limit is reached; None if neither."""
     import resource
 
     with contextlib.suppress(OSError):
@@ -106,7 +117,13 @@ def why_write_failed(path: Path) -> str:
     with contextlib.suppress(OSError):
         if soft != resource.RLIM_INFINITY and path.stat().st_size >= soft - (1 << 20):
             return f"the file size limit of {soft} bytes was reached (ulimit -f)"
-    return "see rerun's error above"
+    return None
+
+
+def why_write_failed(path: Path) -> str:
+    """A guess at why a file another thread wrote (rerun's) is short: the disk full, or the
+    process's file size limit reached; else the error rerun printed."""
+    return write_stopped_by(path) or "see rerun's error above"
 
 
 def claim(partial: Path, where: str, *, buffered: bool = True) -> BinaryIO:

@@ -65,6 +65,7 @@ from twmr_mj.recorders.paths import (
     commit,
     partial_path,
     why_write_failed,
+    write_stopped_by,
 )
 
 if TYPE_CHECKING:
@@ -222,7 +223,16 @@ class RerunSession:
             self.stream.flush(timeout_sec=60.0)
         except RuntimeError:  # a viewer that went away (window closed): the file still counts
             pass
-        self.stream.disconnect()
+        if self.partial is not None and write_stopped_by(self.partial):
+            # rerun's file sink has died on a write error (a full disk, the size limit); its
+            # disconnect (and rerun's exit-time shutdown) can then wait for that thread for
+            # ever: seen in 1 of 16 runs under load (rerun-sdk 0.41), so neither is called;
+            # the stream's own __del__ disconnects too, so it is kept (``stuck``), and the
+            # CLI ends such a process with os._exit once its error is printed
+            rr.unregister_shutdown()
+            _STUCK.append(self.stream)
+        else:
+            self.stream.disconnect()
         torn, kept = False, 0
         if self.partial is not None and not _finished_soon(self.partial):
             torn, kept = True, rrd_file.cut_to_whole_messages(self.partial)
@@ -232,11 +242,11 @@ class RerunSession:
             self._claim.close()
             self._claim = None
         if complete and torn:
-            raise self._write_error(kept)
+            raise self._write_error(kept, stuck=bool(_STUCK))
 
-    def _write_error(self, kept: int) -> RecordingWriteError:
+    def _write_error(self, kept: int, stuck: bool) -> RecordingWriteError:
         assert self.partial is not None and self.path is not None
-        return RecordingWriteError(
+        return RecordingWriteError.with_stuck_threads(stuck,
             f"--save {self.path}: rerun could not write the whole recording "
             f"({why_write_failed(self.partial)}); {self.partial.name} keeps its first {kept} "
             f"messages, whole (`twmr-mj replay {self.partial}` reads them); {self.path.name} "
@@ -344,6 +354,11 @@ def _spawn_viewer() -> str:
     finally:
         log.close()
     return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+_STUCK: list[Any] = []
+"""Recording streams whose file sink died (see ``RerunSession.close``): never disconnected,
+never collected."""
 
 
 def _finished_soon(path: Path, wait: float = 2.0) -> bool:
