@@ -37,11 +37,11 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from mujoco.batch import MODEL_FIELDS, Batch, SimulationError
+from mujoco.batch import MODEL_FIELDS, Batch
 
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.controllers.sliding import NominalModel
-from twmr_mj.lockstep import kernels
+from twmr_mj.lockstep import fused
 from twmr_mj.lockstep.controllers import (
     BatchedBackstepping,
     BatchedBFSMC,
@@ -300,7 +300,7 @@ class _Chunk:
         self.dof_r, self.dof_l = (int(m.jnt_dofadr[m.joint(f"wheel_{s}").id])
                                   for s in ("right", "left"))
         self.chassis = m.body("chassis").id
-        b = self.b = Batch(model, n, nthread, persistent=True)
+        b = self.b = Batch(model, n, nthread, persistent=True)  # sets the models up
         per_sim = [dict(_model_fields(base, p)) for p in pps]
         for name in sorted({f for fields in per_sim for f in fields}):
             arr = b.expand(name)
@@ -333,11 +333,18 @@ class _Chunk:
         self.pose0 = pose0
         self.refs = refs
         self.n_steps = np.array([round(sc.duration / dt) for sc in scs], dtype=np.int64)
+        # each simulation's own model (the Batch's, with its expanded fields) and MjData (the
+        # persistent one, after forward), which fused.run_steps steps with mj_step
+        self.models = [b.get_model(i) for i in range(n)]
+        self.datas = [b.get_data(i) for i in range(n)]
+        self.state = {name: np.array(b.bind(name)) for name in
+                      ("qpos", "qvel", "ctrl", "qfrc_applied", "xfrc_applied")}
+        del self.b  # the MjDatas hold the state from here
 
     # ---- the run -------------------------------------------------------------------------
     def run(self, on_progress: Callable[[float], None] | None = None
             ) -> list[BatchRunResult]:  # the hot loop, written flat
-        scs, n, dt, b, a = self.scs, self.n, self.dt, self.b, self.a
+        scs, n, dt, a = self.scs, self.n, self.dt, self.a
         dof_r, dof_l = self.dof_r, self.dof_l
         nominal = scs[0].nominal_params()  # the robot (run_batch groups by it), as loop.build
         model = NominalModel.from_params(nominal)
@@ -399,29 +406,24 @@ class _Chunk:
         # ---- limits and bookkeeping
         max_err = _col([sc.max_error for sc in scs])
         max_err_sq = max_err * max_err
-        nan_steps: dict[int, list[int]] = {}
-        for i, sc in enumerate(scs):
-            if sc.faults["nan_at"] > 0:
-                nan_steps.setdefault(round(sc.faults["nan_at"] / dt), []).append(i)
+        nan_k = np.array([round(sc.faults["nan_at"] / dt) if sc.faults["nan_at"] > 0 else -1
+                          for sc in scs], dtype=np.int64)
         n_steps = self.n_steps
         k_end = int(n_steps.max())
-        finish_steps = set(n_steps.tolist()) - {k_end}
         flag_rows = np.zeros((4, n), dtype=bool)  # sat, sat_r, sat_l, active
         active = flag_rows[3]
         active[:] = True
-        ids: np.ndarray | None = None
         reason = [""] * n
         t_stop = [0.0] * n
         steps_done = n_steps.copy()
-        snap: dict[int, dict[str, int]] = {}
         valid = np.full(n, BLOCK, dtype=np.int64)  # metric rows per sim in this block
         cnt = {k: np.zeros(n, dtype=np.int64) for k in ("meas", "drop", "outl", "sat", "sat_r",
                                                         "sat_l")}
-        warn_seen = np.zeros(n, dtype=np.int64)
-        # ---- live arrays
-        qpos, qvel = b.bind("qpos"), b.bind("qvel")
-        ctrl, qfrc, xfrc = b.bind("ctrl"), b.bind("qfrc_applied"), b.bind("xfrc_applied")
-        X, Y = qpos[:, a], qpos[:, a + 1]
+        # ---- the state rows control_step reads and writes (fused.run_steps syncs them with
+        # each simulation's MjData around its mj_step)
+        st = self.state
+        qpos, qvel = st["qpos"], st["qvel"]
+        ctrl, qfrc, xfrc = st["ctrl"], st["qfrc_applied"], st["xfrc_applied"]
         q_good = qpos.copy()
         ref_buf = np.zeros((7, BLOCK, n))
         ref_groups = _contiguous([_ref_key(sc) for sc in scs])
@@ -435,25 +437,8 @@ class _Chunk:
         for row, j in ((6, 0), (7, 1), (8, 2)):  # zx, zy, zth: the start pose
             scratch_rows[row] = [p[j] for p in self.pose0]
         hypot = math.hypot
-        substeps = scs[0].n_substeps
         has_enc = streams.has_encoder_noise
         enc_r, enc_l = streams.enc
-
-        def stop(i: int, k: int, why: str, rows_in_block: int) -> None:
-            nonlocal ids
-            active[i] = False
-            reason[i] = why
-            t_stop[i] = k * dt
-            steps_done[i] = k + 1
-            valid[i] = rows_in_block
-            snapshot(i)
-            ids = np.flatnonzero(active).astype(np.int32)
-
-        def snapshot(i: int) -> None:  # the EKF counters when run i ends
-            snap[i] = {"ekf_updates": int(ekf.n_updates[i]),
-                       "ekf_rejected": int(ekf.n_rejected[i]),
-                       "ekf_predict_only": int(ekf.n_predict_only[i]),
-                       "ekf_reacquired": int(ekf.n_reacquired[i])}
 
         def finish_block(k0: int, rows: int) -> None:
             # the position error of the block's rows (math.hypot, as the scalar loop)
@@ -468,9 +453,10 @@ class _Chunk:
             cnt["sat_r"] += (sat_r_buf[:rows] & mask).sum(axis=0)
             cnt["sat_l"] += (sat_l_buf[:rows] & mask).sum(axis=0)
 
-        # ---- the compiled step's arguments (kernels.control_step documents each)
+        # ---- the compiled loop's arguments (fused.run_steps, kernels.control_step)
         plant_args = (qpos, qvel, ctrl, qfrc, xfrc, a, dof_r, dof_l, self.chassis)
         nx, ny, nth = streams.noise
+        sense = (has_enc, enc_r, enc_l, half_r, r_over_2l, streams.arrived, nx, ny, nth)
         act = (has_td, td, has_force, fd, all_torque, any_torque, torque_mode, float(vpt),
                float(emf), v_max_r, v_max_l, float(tau_max), max_err_sq)
         rows_buf = (metrics.tau_r, metrics.tau_l, metrics.sat, sat_r_buf, sat_l_buf,
@@ -478,101 +464,89 @@ class _Chunk:
         est_code = np.array([_EST_CODE[e] for e in est], dtype=np.int64)
         spans = {type(inner): (lo, hi) for inner, lo, hi in inners}
         slices = tuple(spans.get(kind, (0, 0)) for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI))
-        inner_args = _inner_args(inners, first=True)
+        inner_first = _inner_args(inners, first=True)
+        for inner, _, _ in inners:  # the sliding loops' s_dot filter runs from the 2nd step
+            inner._has_prev = True
+        inner_later = _inner_args(inners, first=False)
         ekf_args = (ekf._F, ekf._I, ekf._B, bool(ekf._has_q), float(ekf.dt))
-        first_step = True
         bad = np.zeros(n, dtype=np.int64)
-        k0 = 0
-        rows = 0
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            for k in range(k_end):
-                j = k - k0
-                if k % BLOCK == 0:
-                    if k:
-                        finish_block(k0, rows)
-                        if on_progress is not None:
-                            on_progress(n * BLOCK / k_end)
-                    k0, j = k, 0
-                    rows = min(BLOCK, k_end - k)
-                    valid[:] = np.where(active, BLOCK, 0)
-                    streams.fill(k, rows, active)
-                    for key, lo, hi in ref_groups:
-                        kk = min(k + BLOCK, ref_len[key])
-                        if kk <= k:
-                            continue
-                        smp = ref_of[key].sample_array(np.arange(k, kk) * dt)
-                        ref_buf[:, :kk - k, lo:hi] = smp.T[:, :, None]
-                if k in finish_steps:  # runs of a shorter duration end here
-                    for i in np.flatnonzero(active & (n_steps == k)).tolist():
-                        active[i] = False
-                        valid[i] = j
-                        snapshot(i)
-                    ids = np.flatnonzero(active).astype(np.int32)
-                if ids is not None and ids.size == 0:
+        phys = (fused.pointer_table(self.models, self.datas), scs[0].n_substeps,
+                fused.jump_buffer(), fused.message_buffer())
+        events = (n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good)
+        stop_kind = np.zeros(n, dtype=np.int64)
+        stop_k = np.zeros(n, dtype=np.int64)
+        err_dx, err_dy = np.zeros(n), np.zeros(n)
+        messages = np.zeros((n, fused.MSG_LEN), dtype=np.uint8)
+        stops = (stop_kind, stop_k, valid, err_dx, err_dy, messages)
+        done = np.zeros(n, dtype=bool)  # stops already turned into reasons
+
+        def record_stops() -> None:
+            for i in np.flatnonzero((stop_kind != 0) & ~done).tolist():
+                done[i] = True
+                kind, k = int(stop_kind[i]), int(stop_k[i])
+                if kind == fused.STOP_FINISHED:
+                    continue
+                t_stop[i] = k * dt
+                steps_done[i] = k + 1
+                if kind == fused.STOP_NONFINITE:
+                    g = q_good[i].tolist()
+                    x0, y0 = g[a], g[a + 1]
+                    t0 = yaw_from_quat_wxyz(*g[a + 3:a + 7])
+                    reason[i] = (f"non-finite state; last good pose x = {x0:.4f} m, "
+                                 f"y = {y0:.4f} m, theta = {t0:.4f} rad")
+                elif kind == fused.STOP_BOUND:
+                    reason[i] = (f"tracking error {hypot(err_dx[i], err_dy[i]):.3f} m passed "
+                                 f"the bound limits.max_error = {scs[i].max_error} m")
+                else:
+                    text = bytes(messages[i]).split(b"\0", 1)[0].decode(errors="replace")
+                    reason[i] = f"MuJoCo error: {text}"
+
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"), \
+                fused.errors_caught():
+            for k0 in range(0, k_end, BLOCK):
+                rows = min(BLOCK, k_end - k0)
+                valid[:] = np.where(active, BLOCK, 0)
+                streams.fill(k0, rows, active)
+                for key, lo, hi in ref_groups:
+                    kk = min(k0 + BLOCK, ref_len[key])
+                    if kk <= k0:
+                        continue
+                    smp = ref_of[key].sample_array(np.arange(k0, kk) * dt)
+                    ref_buf[:, :kk - k0, lo:hi] = smp.T[:, :, None]
+                any_arrived = np.array(streams.any_arrived, dtype=bool)
+                k = fused.run_steps(k0, k0 + rows, k0, dt, est_code, plant_args, sense,
+                                    any_arrived, scratch_rows, flag_rows, ekf_args, outer._K,
+                                    ref_buf, slices, inner_first, inner_later, act, rows_buf,
+                                    bad, phys, events, stops)
+                record_stops()
+                if k < k0 + rows:  # no simulation left
+                    finish_block(k0, rows)
                     break
-                if k in nan_steps:
-                    for i in nan_steps[k]:
-                        if active[i]:
-                            qvel[i, dof_r] = math.nan
-                # the whole step but the physics, compiled (kernels.control_step)
-                t = k * dt
-                n_bad = kernels.control_step(
-                    j, t, k > 0, est_code, plant_args,
-                    (has_enc, enc_r, enc_l, half_r, r_over_2l, streams.any_arrived[j],
-                     streams.arrived, nx, ny, nth), scratch_rows, flag_rows, ekf_args,
-                    outer._K, ref_buf, slices, inner_args, act, rows_buf, bad)
-                if first_step:  # the sliding loops' s_dot filter runs from the second step
-                    for inner, _, _ in inners:
-                        inner._has_prev = True
-                    inner_args = _inner_args(inners, first=False)
-                    first_step = False
-                if n_bad:
-                    for i in np.flatnonzero(bad == 1).tolist():  # non-finite state
-                        g = q_good[i].tolist()
-                        x0, y0 = g[a], g[a + 1]
-                        t0 = yaw_from_quat_wxyz(*g[a + 3:a + 7])
-                        stop(i, k, f"non-finite state; last good pose x = {x0:.4f} m, "
-                                   f"y = {y0:.4f} m, theta = {t0:.4f} rad", j)
-                        qpos[i] = q_good[i]
-                        qvel[i] = 0.0
-                    for i in np.flatnonzero(bad == 2).tolist():  # the tracking-error bound
-                        x_r, y_r = ref_buf[0, j, i], ref_buf[1, j, i]
-                        stop(i, k, f"tracking error {hypot(x_r - X[i], y_r - Y[i]):.3f}"
-                                   f" m passed the bound limits.max_error = "
-                                   f"{scs[i].max_error} m", j + 1)
-                    if not active.any():
-                        break
-                np.copyto(q_good, qpos)
-                # kinematic slip: the chassis moves by (vx dt, vy dt) inside its window
-                if has_slip_x:
-                    np.add(X, slip_dx, out=X, where=(sd[1] <= t) & (t <= sd[2]) & (sd[0] != 0))
-                if has_slip_y:
-                    np.add(Y, slip_dy, out=Y, where=(sd[4] <= t) & (t <= sd[5]) & (sd[3] != 0))
-                try:
-                    b.step(ids=ids, nstep=substeps)
-                except SimulationError as exc:
-                    for i in np.asarray(exc.ids).tolist():
-                        if active[i]:
-                            stop(i, k, f"MuJoCo error: {b.error(i)}", j + 1)
-                if k % 1000 == 999:
-                    wn = b.warning[:, :, 1].sum(axis=1)
-                    for i in np.flatnonzero((wn > warn_seen) & active).tolist():
-                        stop(i, k, self._warning_text(i), j + 1)
-            else:
-                k = k_end
-            finish_block(k0, rows)
+                if rows == BLOCK:  # MuJoCo warnings stop a run at the end of a whole block
+                    wn = self._warnings()[:, :, 1].sum(axis=1)
+                    for i in np.flatnonzero((wn > 0) & active).tolist():
+                        active[i] = False
+                        reason[i] = self._warning_text(i)
+                        t_stop[i] = (k0 + rows - 1) * dt
+                        steps_done[i] = k0 + rows
+                        valid[i] = rows
+                finish_block(k0, rows)
+                if on_progress is not None and k0 + BLOCK < k_end:
+                    on_progress(n * BLOCK / k_end)
         # ---- finish
-        wn_all = b.warning[:, :, 1].sum(axis=1)
+        wn_all = self._warnings()[:, :, 1].sum(axis=1)
         out: list[BatchRunResult] = []
         for i, sc in enumerate(scs):
             if not reason[i] and wn_all[i]:
                 reason[i] = self._warning_text(i)
                 t_stop[i] = (int(n_steps[i]) - 1) * dt
                 steps_done[i] = n_steps[i]
-            e_counts = snap.get(i) or {
-                "ekf_updates": int(ekf.n_updates[i]), "ekf_rejected": int(ekf.n_rejected[i]),
-                "ekf_predict_only": int(ekf.n_predict_only[i]),
-                "ekf_reacquired": int(ekf.n_reacquired[i])}
+            # the EKF's counters stay as they were when the run stopped (every stage skips
+            # the simulations that are not active)
+            e_counts = {"ekf_updates": int(ekf.n_updates[i]),
+                        "ekf_rejected": int(ekf.n_rejected[i]),
+                        "ekf_predict_only": int(ekf.n_predict_only[i]),
+                        "ekf_reacquired": int(ekf.n_reacquired[i])}
             counts = {"steps": int(steps_done[i]), "saturated_steps": int(cnt["sat"][i]),
                       "ekf_updates": e_counts["ekf_updates"],
                       "ekf_rejected": e_counts["ekf_rejected"],
@@ -589,8 +563,13 @@ class _Chunk:
                                       t_stop=t_stop[i] if reason[i] else sc.duration))
         return out
 
+    def _warnings(self) -> np.ndarray:
+        """(n, mjNWARNING, 2) MuJoCo warning stats (lastinfo, number) of each simulation."""
+        return np.array([[d.warning.lastinfo, d.warning.number] for d in self.datas]
+                        ).transpose(0, 2, 1)
+
     def _warning_text(self, i: int) -> str:
-        w = self.b.warning[i]
+        w = self._warnings()[i]
         for j in range(w.shape[0]):
             if w[j, 1]:
                 return f"MuJoCo warning {mujoco.mjtWarning(j).name} (x{int(w[j, 1])})"

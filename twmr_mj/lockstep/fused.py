@@ -1,0 +1,301 @@
+"""The lockstep loop's control steps and physics in one compiled call per block.
+
+:func:`run_steps` runs control steps ``k_from <= k < k_to`` of every active simulation without
+returning to Python: per step the events the Python loop handled (a run's duration ending,
+the ``faults.nan_at`` NaN, the stops on a non-finite state and on the tracking-error bound),
+one :func:`kernels.control_step` (unchanged: the same stages the classes' tests test), the
+kinematic slip, and ``n_substeps`` calls to MuJoCo's C ``mj_step`` per simulation, each on its
+own ``mjModel`` / ``mjData`` (materialized from the ``mujoco.batch.Batch`` the engine sets up,
+so every field the Batch expanded is in it). The engine calls it once per block of 1000 steps;
+what stays in Python is per block: noise rows, reference rows, metric folding, the MuJoCo
+warning check, stop texts.
+
+Why: with ``Batch.step`` and ``control_step`` called from Python every step, a step paid
+about 8 us of Python loop body, 5 us of argument unboxing and ``Batch.step``'s own overhead
+(it loads and saves each simulation's state row around ``mj_step``: about 1.1x a bare
+``mj_step``, measured by ``tools/proto_fused_physics.py``); called from here ``mj_step``
+costs 1.01-1.03x a bare one.
+
+The physics is bit for bit the scalar loop's: the loop calls ``mujoco.mj_step(model, data,
+n_substeps)`` on one persistent MjData, which is what this does (the control arrays, rows of
+(n, nq) etc. that ``control_step`` reads and writes, are copied into the simulation's MjData
+before its step and qpos, qvel copied back after it: exact copies).
+
+MuJoCo errors (``mju_error``): the Python bindings turn them into exceptions, a bare C call
+would end the process. While :func:`errors_caught` is active, MuJoCo's global error handler
+is a compiled callback that copies the message and ``longjmp``s back to the ``_setjmp`` in
+:func:`_guarded_step` (declared ``returns_twice`` so LLVM keeps that frame valid; the pattern
+the bindings themselves use), so the failing simulation stops with "MuJoCo error: <message>"
+and the others go on, as with ``SimulationError``. Single-threaded: one jump buffer per
+process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import llvmlite.binding as llvm
+import mujoco
+import numba
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from twmr_mj.lockstep import kernels
+
+__all__ = ["STOP_BOUND", "STOP_ERROR", "STOP_FINISHED", "STOP_NONFINITE", "errors_caught",
+           "jump_buffer", "message_buffer", "pointer_table", "run_steps"]
+
+LIB = str(Path(mujoco.__file__).parent / f"libmujoco.so.{mujoco.__version__}")
+llvm.load_library_permanently(LIB)  # before any cached kernel that calls into it is loaded
+
+STOP_NONFINITE, STOP_BOUND, STOP_ERROR, STOP_FINISHED = 1, 2, 3, 4
+"""``stop_kind`` codes: non-finite state, tracking-error bound, MuJoCo error, duration."""
+
+MSG_LEN = 512
+"""Bytes kept of a MuJoCo error message (with its NUL)."""
+
+# void mj_step(const mjModel*, mjData*): pointers passed as integers (same registers, x86-64
+# and aarch64 calling conventions)
+_mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+_longjmp = types.ExternalFunction("longjmp", types.void(types.intp, types.intc))
+
+# the process's jump buffer (glibc's jmp_buf is 200 bytes on x86-64) and the message buffer
+_JMP = np.zeros(128, dtype=np.int64)
+_MSG = np.zeros(MSG_LEN, dtype=np.uint8)
+
+
+@intrinsic
+def _f64_ptr(typingctx, addr):  # type: ignore[no-untyped-def]
+    """The address ``addr`` (an integer) as a float64 pointer."""
+    sig = types.CPointer(types.float64)(addr)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+
+    return sig, codegen
+
+
+@intrinsic
+def _u8_ptr(typingctx, addr):  # type: ignore[no-untyped-def]
+    """The address ``addr`` (an integer) as a uint8 pointer."""
+    sig = types.CPointer(types.uint8)(addr)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.uint8)))
+
+    return sig, codegen
+
+
+@intrinsic
+def _setjmp(typingctx, addr):  # type: ignore[no-untyped-def]
+    """C ``_setjmp(addr)``, declared ``returns_twice``."""
+    sig = types.intc(addr)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        i8p = ir.IntType(8).as_pointer()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32),
+                                                                            [i8p]), "_setjmp")
+        fn.attributes.add("returns_twice")
+        return builder.call(fn, [builder.inttoptr(args[0], i8p)])
+
+    return sig, codegen
+
+
+_jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+
+
+@_jit
+def _guarded_step(m, d, nstep, jmp):  # type: ignore[no-untyped-def]
+    """``nstep`` mj_step calls; 1 if MuJoCo raised an error (the handler jumped back here)."""
+    if _setjmp(jmp) != 0:
+        return 1
+    for _ in range(nstep):
+        _mj_step(m, d)
+    return 0
+
+
+@functools.cache
+def _handler() -> Any:
+    """The compiled error callback (not cached on disk: it holds this process's buffers'
+    addresses)."""
+    jmp, msg_addr = _JMP.ctypes.data, _MSG.ctypes.data
+
+    @numba.cfunc(types.void(types.CPointer(types.uint8)))
+    def on_error(msg):  # type: ignore[no-untyped-def]
+        buf = _u8_ptr(msg_addr)
+        i = 0
+        while i < MSG_LEN - 1 and msg[i] != 0:
+            buf[i] = msg[i]
+            i += 1
+        buf[i] = 0
+        _longjmp(jmp, 1)
+
+    return on_error
+
+
+def jump_buffer() -> int:
+    """The address of this process's jump buffer (``run_steps``'s ``phys``)."""
+    return int(_JMP.ctypes.data)
+
+
+def message_buffer() -> int:
+    """The address of the buffer the error callback copies MuJoCo's message into."""
+    return int(_MSG.ctypes.data)
+
+
+@contextlib.contextmanager
+def errors_caught() -> Iterator[None]:
+    """MuJoCo's global error handler is :func:`_handler`'s callback inside the block (the
+    bindings' own calls set a thread-local handler, which takes precedence)."""
+    cb = _handler()
+    slot = ctypes.c_void_p.in_dll(ctypes.CDLL(LIB), "mju_user_error")
+    old = slot.value
+    slot.value = cb.address
+    try:
+        yield
+    finally:
+        slot.value = old
+
+
+def pointer_table(models: list[mujoco.MjModel], datas: list[mujoco.MjData]) -> np.ndarray:
+    """(n, 7) addresses: mjModel, mjData, and the data's qpos, qvel, ctrl, qfrc_applied,
+    xfrc_applied arrays."""
+    return np.array([[m._address, d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
+                      d.ctrl.ctypes.data, d.qfrc_applied.ctypes.data,
+                      d.xfrc_applied.ctypes.data]
+                     for m, d in zip(models, datas, strict=True)], dtype=np.intp)
+
+
+@_jit
+def _to_data(row, addr):  # type: ignore[no-untyped-def]
+    p = _f64_ptr(addr)
+    for k in range(row.shape[0]):
+        p[k] = row[k]
+
+
+@_jit
+def _from_data(row, addr):  # type: ignore[no-untyped-def]
+    p = _f64_ptr(addr)
+    for k in range(row.shape[0]):
+        row[k] = p[k]
+
+
+@_jit
+def _physics(i, ptrs, qpos, qvel, ctrl, qfrc, xfrc, nstep, jmp):  # type: ignore[no-untyped-def]
+    """Simulation i's rows into its MjData, ``nstep`` mj_step, qpos and qvel back; 1 on a
+    MuJoCo error (the rows keep the state before the step)."""
+    _to_data(qpos[i], ptrs[i, 2])
+    _to_data(qvel[i], ptrs[i, 3])
+    _to_data(ctrl[i], ptrs[i, 4])
+    _to_data(qfrc[i], ptrs[i, 5])
+    _to_data(xfrc[i].reshape(-1), ptrs[i, 6])
+    if _guarded_step(ptrs[i, 0], ptrs[i, 1], nstep, jmp):
+        return 1
+    _from_data(qpos[i], ptrs[i, 2])
+    _from_data(qvel[i], ptrs[i, 3])
+    return 0
+
+
+@_jit
+def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows, flag_rows,
+              ekf, outer, ref, slices, inner_first, inner, act, rows, bad, phys, events,
+              stops):  # type: ignore[no-untyped-def]
+    """Control steps k_from <= k < k_to (rows k - k0 of the block) of the engine's loop.
+
+    ``plant``, ``scratch_rows``, ``flag_rows``, ``ekf``, ``outer``, ``ref``, ``slices``,
+    ``act``, ``rows``, ``bad``: :func:`kernels.control_step`'s; ``sense`` its ``sense``
+    without the per-step ``have`` flag, which is ``any_arrived[j]``; ``inner_first`` the
+    inner loops' arguments for step 0 (no s_dot yet), ``inner`` for the later steps.
+    ``phys`` = (pointer table (n, 7) of :func:`pointer_table`, n_substeps, jump buffer
+    address, message buffer address). ``events`` = (n_steps (n,), nan_k (n,) the step of the
+    NaN fault or -1, slip (6, n) as ``Scenario.slip_disturbance``, has_slip_x, has_slip_y,
+    slip_dx, slip_dy (n,) [m per step], q_good (n, nq) the last finite qpos). ``stops`` =
+    (stop_kind, stop_k, valid (n,), err_dx, err_dy (n,) x_r - x, y_r - y at a bound stop,
+    messages (n, MSG_LEN) uint8). Returns the step at which it ended: k_to, or the step at
+    which no simulation was left.
+    """
+    qpos, qvel, ctrl, qfrc, xfrc, a, dof_r = (plant[0], plant[1], plant[2], plant[3],
+                                              plant[4], plant[5], plant[6])
+    active = flag_rows[3]
+    ptrs, nstep, jmp, msg_addr = phys
+    n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good = events
+    stop_kind, stop_k, valid, err_dx, err_dy, messages = stops
+    has_enc, enc_r, enc_l, half_r, r_over_2l, arrived, nx, ny, nth = sense
+    n = qpos.shape[0]
+    nq = qpos.shape[1]
+    for k in range(k_from, k_to):
+        j = k - k0
+        t = k * dt
+        left = 0
+        for i in range(n):
+            if active[i] and n_steps[i] == k:  # a run of a shorter duration ends here
+                active[i] = False
+                valid[i] = j
+                stop_kind[i] = STOP_FINISHED
+                stop_k[i] = k
+            if active[i]:
+                left += 1
+                if nan_k[i] == k:
+                    qvel[i, dof_r] = math.nan
+        if left == 0:
+            return k
+        step_sense = (has_enc, enc_r, enc_l, half_r, r_over_2l, any_arrived[j], arrived, nx,
+                      ny, nth)
+        if k == 0:
+            n_bad = kernels.control_step(j, t, False, est, plant, step_sense, scratch_rows,
+                                         flag_rows, ekf, outer, ref, slices, inner_first, act,
+                                         rows, bad)
+        else:
+            n_bad = kernels.control_step(j, t, True, est, plant, step_sense, scratch_rows,
+                                         flag_rows, ekf, outer, ref, slices, inner, act, rows,
+                                         bad)
+        if n_bad:
+            left = 0
+            for i in range(n):
+                if bad[i] == 1:  # non-finite state: back to the last finite one
+                    active[i] = False
+                    stop_kind[i] = STOP_NONFINITE
+                    stop_k[i] = k
+                    valid[i] = j
+                    for c in range(nq):
+                        qpos[i, c] = q_good[i, c]
+                    qvel[i] = 0.0
+                elif bad[i] == 2:  # the tracking-error bound
+                    active[i] = False
+                    stop_kind[i] = STOP_BOUND
+                    stop_k[i] = k
+                    valid[i] = j + 1
+                    err_dx[i] = ref[0, j, i] - qpos[i, a]
+                    err_dy[i] = ref[1, j, i] - qpos[i, a + 1]
+                if active[i]:
+                    left += 1
+            if left == 0:
+                return k
+        for i in range(n):
+            if not active[i]:
+                continue
+            for c in range(nq):
+                q_good[i, c] = qpos[i, c]
+            # kinematic slip: the chassis moves by (vx dt, vy dt) inside its window
+            if has_slip_x and sd[1, i] <= t and t <= sd[2, i] and sd[0, i] != 0:
+                qpos[i, a] = qpos[i, a] + slip_dx[i]
+            if has_slip_y and sd[4, i] <= t and t <= sd[5, i] and sd[3, i] != 0:
+                qpos[i, a + 1] = qpos[i, a + 1] + slip_dy[i]
+            if _physics(i, ptrs, qpos, qvel, ctrl, qfrc, xfrc, nstep, jmp):
+                active[i] = False
+                stop_kind[i] = STOP_ERROR
+                stop_k[i] = k
+                valid[i] = j + 1
+                src = _u8_ptr(msg_addr)
+                for c in range(messages.shape[1]):
+                    messages[i, c] = src[c]
+    return k_to
