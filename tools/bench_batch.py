@@ -65,14 +65,15 @@ def bare_batch_step(nsim: int, steps: int, nthread: int,
     return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
 
 
-def engine(nsim: int, duration: float, nthread: int) -> float:
-    """Seconds per robot-step of the closed loop on the lockstep engine."""
+def engine(nsim: int, duration: float, nthread: int) -> tuple[float, float]:
+    """(wall, CPU) seconds per robot-step of the closed loop on the lockstep engine."""
     scs = [scenario.load("circle", [f"duration={duration}", f"seed={i}"]) for i in range(nsim)]
     run_batch(scs[:1], nsim=1)  # warm the per-process caches (compiled model, fuzzy table)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run_batch(scs, nthread=nthread, nsim=nsim)
-    wall = time.perf_counter() - t0
-    return wall / (nsim * round(duration / scs[0].control_dt))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = nsim * round(duration / scs[0].control_dt)
+    return wall / n, cpu / n
 
 
 def _rss_mb() -> float:
@@ -249,16 +250,20 @@ def main() -> None:
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f}")
     steps = round(args.duration / 0.001)
-    mj = _mj_cpu()[0]
-    print(f"bare mj_step: {mj * 1e6:.2f} us/step = {1 / mj:,.0f} robot-steps/s "
-          f"(nthread = {args.nthread}, {args.duration} s runs of the circle, BFSMC + EKF)")
+    mj = _mj_cpu()[1]
+    print(f"bare mj_step: {mj * 1e6:.2f} us CPU/step = {1 / mj:,.0f} robot-steps per CPU s "
+          f"(nthread = {args.nthread}, {args.duration} s runs of the circle, BFSMC + EKF); "
+          "steps per CPU second and CPU cost ratios (a shared machine's load does not "
+          "inflate them)")
     print(f"{'nsim':>5} {'engine steps/s':>15} {'Batch.step steps/s':>19} {'engine/Batch':>13} "
           f"{'engine cost / mj_step':>22} {'Batch.step cost / mj_step':>26}")
     for n in args.nsim:
-        bs = bare_batch_step(n, max(200, steps // 4), args.nthread)[0]
-        en = engine(n, args.duration, args.nthread)
-        print(f"{n:>5} {1 / en:>15,.0f} {1 / bs:>19,.0f} {en / bs:>13.2f} {en / mj:>22.2f} "
-              f"{bs / mj:>26.2f}")
+        bs = bare_batch_step(n, max(200, steps // 4), args.nthread)[1]
+        en = engine(n, args.duration, args.nthread)[1]
+        mj_now = (mj + _mj_cpu()[1]) / 2  # the floor around this row
+        print(f"{n:>5} {1 / en:>15,.0f} {1 / bs:>19,.0f} {en / bs:>13.2f} "
+              f"{en / mj_now:>22.2f} {bs / mj_now:>26.2f}")
+        mj = mj_now
     if args.memory:
         memory()
     if args.end_to_end:

@@ -29,6 +29,7 @@ transcendentals numpy computes differently from ``math`` (atan2, tanh, hypot) go
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from collections.abc import Callable, Sequence
@@ -37,7 +38,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from mujoco.batch import MODEL_FIELDS, Batch
+from mujoco.batch import MODEL_FIELDS
 
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.controllers.sliding import NominalModel
@@ -287,7 +288,7 @@ class _Chunk:
     def __init__(self, scs: list[Scenario], pps: list[RobotParams], base: RobotParams,
                  nthread: int) -> None:
         self.scs, self.pps = scs, pps
-        n = self.n = len(scs)
+        self.n = len(scs)
         sc0 = scs[0]
         self.dt = dt = sc0.control_dt
         if any(sc.control_dt != dt for sc in scs):
@@ -300,46 +301,48 @@ class _Chunk:
         self.dof_r, self.dof_l = (int(m.jnt_dofadr[m.joint(f"wheel_{s}").id])
                                   for s in ("right", "left"))
         self.chassis = m.body("chassis").id
-        b = self.b = Batch(model, n, nthread, persistent=True)  # sets the models up
-        per_sim = [dict(_model_fields(base, p)) for p in pps]
-        for name in sorted({f for fields in per_sim for f in fields}):
-            arr = b.expand(name)
-            for i, fields in enumerate(per_sim):
-                if name in fields:
-                    arr[i] = fields[name]
-        fl = b.expand("dof_frictionloss")
-        for i, sc in enumerate(scs):
-            fl[i, self.dof_r], fl[i, self.dof_l] = sc.friction
         self.torque_mode = np.array([sc.plant == "torque" for sc in scs])
-        if self.torque_mode.any():
-            g, bias = b.expand("actuator_gainprm"), b.expand("actuator_biasprm")
-            g[self.torque_mode] = 0.0
-            bias[self.torque_mode] = 0.0
-        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
-        qpos = b.bind("qpos")
+        # each simulation's model: the base model with the fields in which its plant's
+        # compiled model differs, its wheel friction and, in torque mode, no motor gain or
+        # bias; simulations whose models are equal share one (cache: a model copy each would
+        # make the step slower for the memory it touches)
+        models: dict[Any, mujoco.MjModel] = {}
+        self.models = []
+        for sc, p, tm in zip(scs, pps, self.torque_mode.tolist(), strict=True):
+            fields = _model_fields(base, p)
+            key = (tuple((name, v.tobytes()) for name, v in fields), tuple(sc.friction), tm)
+            if key not in models:
+                mi = models[key] = copy.copy(model)
+                for name, value in fields:
+                    getattr(mi, name)[...] = value
+                mi.dof_frictionloss[self.dof_r], mi.dof_frictionloss[self.dof_l] = sc.friction
+                if tm:
+                    mi.actuator_gainprm[:] = 0.0
+                    mi.actuator_biasprm[:] = 0.0
+            self.models.append(models[key])
+        # and its MjData, at the start pose, after mj_forward (as Plant.reset)
         a = self.a
         refs = [sc.make_reference() for sc in scs]
         pose0 = []
-        for i, (sc, p, ref) in enumerate(zip(scs, pps, refs, strict=True)):
+        self.datas = []
+        for sc, p, ref, mi in zip(scs, pps, refs, self.models, strict=True):
+            d = mujoco.MjData(mi)
             x0r, y0r, th0r = ref.initial_pose()
             dx, dy, dth = sc.initial_offset
             x, y, th = x0r + dx, y0r + dy, th0r + dth
-            qpos[i, a:a + 3] = (x, y, p.R)
-            qpos[i, a + 3:a + 7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
-        b.forward()
-        for i in range(n):
-            q = qpos[i].tolist()
+            d.qpos[a:a + 3] = (x, y, p.R)
+            d.qpos[a + 3:a + 7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
+            mujoco.mj_forward(mi, d)
+            q = d.qpos.tolist()
             pose0.append((q[a], q[a + 1], yaw_from_quat_wxyz(*q[a + 3:a + 7])))
+            self.datas.append(d)
         self.pose0 = pose0
         self.refs = refs
         self.n_steps = np.array([round(sc.duration / dt) for sc in scs], dtype=np.int64)
-        # each simulation's own model (the Batch's, with its expanded fields) and MjData (the
-        # persistent one, after forward), which fused.run_steps steps with mj_step
-        self.models = [b.get_model(i) for i in range(n)]
-        self.datas = [b.get_data(i) for i in range(n)]
-        self.state = {name: np.array(b.bind(name)) for name in
-                      ("qpos", "qvel", "ctrl", "qfrc_applied", "xfrc_applied")}
-        del self.b  # the MjDatas hold the state from here
+        # the state rows control_step reads and writes (fused.run_steps copies them to and
+        # from each simulation's MjData around its mj_step)
+        self.state = {name: np.array([getattr(d, name) for d in self.datas])
+                      for name in ("qpos", "qvel", "ctrl", "qfrc_applied", "xfrc_applied")}
 
     # ---- the run -------------------------------------------------------------------------
     def run(self, on_progress: Callable[[float], None] | None = None
