@@ -13,11 +13,10 @@ from typing import Any
 import mujoco
 import numpy as np
 import pytest
+from test_lockstep_engine import _assert_same, _scalar
 
 from twmr_mj import loop, scenario
 from twmr_mj.lockstep import engine, fused, run_batch
-
-from test_lockstep_engine import _assert_same, _scalar
 
 _CHUNK_INIT = engine._Chunk.__init__
 

@@ -1,4 +1,4 @@
-"""The lockstep loop: N scenario runs on one ``mujoco.batch.Batch``, mirroring ``loop.run``.
+"""The lockstep loop: N scenario runs stepped together in compiled code, mirroring ``loop.run``.
 
 One control step for all simulations at once (the scalar ``loop.run`` step, same order)::
 
@@ -7,24 +7,30 @@ One control step for all simulations at once (the scalar ``loop.run`` step, same
       [+ update] -> backstepping (eq 4.18) -> inner loop per controller slice (BSMC eq 4.31,
       BFSMC eq 4.42, PI) -> disturbances (eq 5.4 torque, chassis force) -> actuator (voltage
       eq 3.46 inverted and clipped, or ideal torque clipped to the traction limit) -> metrics
-      rows -> tracking-error bound -> kinematic slip -> Batch.step(nstep = n_substeps)
+      rows -> tracking-error bound -> kinematic slip -> mj_step x n_substeps per simulation
+
+The steps of a block of 1000 run in one compiled call (``fused.run_steps``: the step above is
+``kernels.control_step``, the physics MuJoCo's C ``mj_step`` on each simulation's own
+MjModel / MjData); per block, Python draws the noise rows, samples the references (each
+reference once, ``sample_array``), folds the metrics and checks MuJoCo's warnings.
 
 Everything that varies per run is per simulation: gains, seeds, initial offsets, references
-(simulations are sorted by controller and reference so each is a contiguous slice; each
-reference is evaluated once per block of 1000 steps with ``sample_array``), disturbances,
-wheel friction (``dof_frictionloss``), plant parameters (every model field in which the
-run's compiled model differs from the batch's is expanded and copied, so each simulation runs
-exactly the model the scalar path compiles; ``set_const`` is not called because the copied
-fields already are the compiled constants), torque mode, faults, estimator and pose rate.
-Simulations of one Batch share physics_dt, n_substeps and the robot; ``run_batch`` groups the
-scenarios by them and runs the groups one after the other, in chunks of at most ``nsim``
-(memory is flat: no traces, one chunk's buffers at a time).
+(simulations are sorted by controller and reference so each is a contiguous slice),
+disturbances, wheel friction (``dof_frictionloss``), plant parameters (every model field in
+which the run's compiled model differs from the base model is copied into its model, so each
+simulation runs exactly the model the scalar path compiles; ``mj_setConst`` is not called
+because the copied fields already are the compiled constants; simulations with equal models
+share one), torque mode, faults, estimator and pose rate. Simulations of one chunk share
+physics_dt, n_substeps and the robot; ``run_batch`` groups the scenarios by them and runs the
+groups one after the other, in chunks of at most ``nsim`` (memory is flat: no traces, one
+chunk's buffers at a time). Which fields may differ is ``mujoco.batch.MODEL_FIELDS``'s list
+(the fields a ``mujoco.batch.Batch`` can expand), so the models stay of one structure.
 
 Runs that stop (non-finite state, tracking error over ``limits.max_error``, a MuJoCo warning,
-a ``SimulationError``) are dropped from the ``Batch.step`` ids and reported alone; the others
-go on. Results equal ``loop.run``'s bit for bit (``tests/test_lockstep_engine.py``): the
-transcendentals numpy computes differently from ``math`` (atan2, tanh, hypot) go through
-``math`` (``vec.math_map``).
+a MuJoCo error, caught per simulation: ``fused``) are masked out and reported alone; the
+others go on. Results equal ``loop.run``'s bit for bit (``tests/test_lockstep_engine.py``,
+``tests/test_lockstep_fused.py``): the transcendentals numpy computes differently from
+``math`` (atan2, tanh, hypot) go through ``math`` (``vec.math_map``) or the C library's.
 """
 
 from __future__ import annotations
@@ -149,7 +155,8 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
 
     Args:
         scenarios: the runs.
-        nthread: threads of each ``mujoco.batch.Batch``.
+        nthread: accepted for compatibility (>= 1); the steps run on the calling thread
+            (parallel work: one batch per worker process, ``--workers``).
         nsim: simulations per Batch at most (chunks of at most this many; >= 1).
         plant_params: the MuJoCo plants' parameters: one set for all, one per scenario
             (None entries: the scenario's own), or None (``Scenario.plant_params()``).
@@ -283,7 +290,7 @@ def _col(values: Sequence[float]) -> np.ndarray:
 
 
 class _Chunk:
-    """One Batch of compatible runs: build, step, finish."""
+    """One chunk of compatible runs: build, step, finish."""
 
     def __init__(self, scs: list[Scenario], pps: list[RobotParams], base: RobotParams,
                  nthread: int) -> None:
