@@ -78,7 +78,7 @@ def test_a_mujoco_warning_stops_the_run_at_its_block_end(
     make = loop._make_plant
 
     def broken_plant(sc: scenario.Scenario, params: Any, physics: str) -> Any:
-        plant = make(sc, params, physics)
+        plant: Any = make(sc, params, physics)
         if sc.name == "run0":
             strong_motors(plant.model)
         return plant

@@ -218,7 +218,8 @@ def end_to_end(phases: Sequence[str], workers: int = 2) -> None:
         print(f"  sweep floor: mj_step on 20 of its drawn plants {drawn_cost * 1e6:.2f} us CPU, "
               f"nominal plant {nominal * 1e6:.2f} us ({drawn_cost / nominal:.2f}x); bare "
               f"Batch.step of 128 on the drawn plants {batched * 1e6:.2f} us "
-              f"({batched / drawn_cost:.2f}x the floor: the engine's own floor)")
+              f"({batched / drawn_cost:.2f}x the floor; the engine calls mj_step itself, on each "
+              "run's own model, since the compiled loop: its floor is mj_step's)")
     for engine_name in ("batch", "pool"):
         if f"sweep-{engine_name}" not in phases:
             continue

@@ -10,11 +10,11 @@ for ``mj_step``; a PSO swarm of 30 robots spent 70 % of its time there.
 Layout: each stage (sense, EKF predict, update, backstepping, one inner loop, actuator) is one
 loop over the simulations, its arguments unpacked once before the loop (a tuple unpacked inside
 a numba loop costs a reference-count pair per array and simulation: 1-2 us per robot-step,
-measured). :func:`control_step` calls the stages in the scalar loop's order, one compiled call
-per control step (about 19 us of argument unboxing per call plus 0.23 us per robot, measured
-with 1-150 robots; ``mj_step`` is about 5 us); the lockstep classes call the same stages on
-their own arrays, so the tests of the classes against the scalar controllers test the engine's
-formulas too.
+measured). :func:`control_step` calls the stages in the scalar loop's order, one control step
+(:func:`twmr_mj.lockstep.fused.run_steps` calls it for every step of a block, with the
+physics, so its arguments are unboxed once per block; about 0.23 us per robot, ``mj_step``
+is about 5 us); the lockstep classes call the same stages on their own arrays, so the tests
+of the classes against the scalar controllers test the engine's formulas too.
 
 Compiled once per machine: ``cache=True`` keeps the machine code beside this file in
 ``__pycache__`` (or in numba's user cache folder where that is read-only); the first batch run
