@@ -21,13 +21,14 @@ n_substeps)`` on one persistent MjData, which is what this does (the control arr
 (n, nq) etc. that ``control_step`` reads and writes, are copied into the simulation's MjData
 before its step and qpos, qvel copied back after it: exact copies).
 
-MuJoCo errors (``mju_error``): the Python bindings turn them into exceptions, a bare C call
-would end the process. While :func:`errors_caught` is active, MuJoCo's global error handler
-is a compiled callback that copies the message and ``longjmp``s back to the ``_setjmp`` in
-:func:`_guarded_step` (declared ``returns_twice`` so LLVM keeps that frame valid; the pattern
-the bindings themselves use), so the failing simulation stops with "MuJoCo error: <message>"
-and the others go on, as with ``SimulationError``. Single-threaded: one jump buffer per
-process.
+MuJoCo errors (``mju_error``): the Python bindings turn them into exceptions; a bare C call
+would end the process (MuJoCo's default handler prints the message and exits). While
+:func:`errors_caught` is active, MuJoCo's global error handler is a compiled callback that
+copies the message and ``longjmp``s back to the ``_setjmp`` in :func:`_guarded_step`
+(declared ``returns_twice`` so LLVM keeps that frame valid; the pattern the bindings
+themselves use), so the failing simulation stops with "MuJoCo error: <message>" and the
+others go on, as with ``SimulationError``. One jump buffer per process, so one compiled loop
+at a time per process (:func:`errors_caught` holds a lock).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import contextlib
 import ctypes
 import functools
 import math
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -152,18 +154,25 @@ def message_buffer() -> int:
     return int(_MSG.ctypes.data)
 
 
+_LOCK = threading.Lock()
+"""One compiled loop per process at a time: the jump buffer and MuJoCo's handler are
+process-wide (threads of one process, e.g. a threaded Dask worker, take turns)."""
+
+
 @contextlib.contextmanager
 def errors_caught() -> Iterator[None]:
     """MuJoCo's global error handler is :func:`_handler`'s callback inside the block (the
-    bindings' own calls set a thread-local handler, which takes precedence)."""
+    bindings' own calls set a thread-local handler, which takes precedence), one thread of
+    the process at a time."""
     cb = _handler()
-    slot = ctypes.c_void_p.in_dll(ctypes.CDLL(LIB), "mju_user_error")
-    old = slot.value
-    slot.value = cb.address
-    try:
-        yield
-    finally:
-        slot.value = old
+    with _LOCK:
+        slot = ctypes.c_void_p.in_dll(ctypes.CDLL(LIB), "mju_user_error")
+        old = slot.value
+        slot.value = cb.address
+        try:
+            yield
+        finally:
+            slot.value = old
 
 
 def pointer_table(models: list[mujoco.MjModel], datas: list[mujoco.MjData]) -> np.ndarray:
