@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import copy
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
 import pytest
 
 from twmr_mj import analytic, loop, scenario
-from twmr_mj.lockstep import engine as lockstep_engine
-from twmr_mj.lockstep import run_batch
+from twmr_mj.lockstep import fused, run_batch
 from twmr_mj.params import RobotParams
 
 NOMINAL = RobotParams()
@@ -107,13 +107,20 @@ def test_lockstep_writes_the_scalar_loops_ctrl_step_by_step(
         loop.run(sc, recorders=[spy])
         want.append(np.array([c for _, c, _, _ in spy.rows]))
     seen: list[np.ndarray] = []
+    run_steps = fused.run_steps
 
-    class SpyBatch(lockstep_engine.Batch):  # type: ignore[misc]
-        def step(self, *args: object, **kwargs: object) -> None:
-            seen.append(np.array(self.bind("ctrl"), copy=True))
-            super().step(*args, **kwargs)
+    def stepwise(k_from: int, k_to: int, k0: int, dt: float, est: Any, plant: Any,
+                 *rest: Any) -> int:
+        """The compiled loop one step per call, the ctrl rows read after each (before the
+        next step's control writes them)."""
+        for k in range(k_from, k_to):
+            end = run_steps(k, k + 1, k0, dt, est, plant, *rest)
+            seen.append(np.array(plant[2], copy=True))
+            if end <= k:
+                return int(end)
+        return k_to
 
-    monkeypatch.setattr(lockstep_engine, "Batch", SpyBatch)
+    monkeypatch.setattr(fused, "run_steps", stepwise)
     results = run_batch(scs)
     assert all(r.completed for r in results)
     got = np.array(seen)  # (steps, nsim, nu)
