@@ -23,7 +23,7 @@ _CHUNK_INIT = engine._Chunk.__init__
 
 def _break_model(monkeypatch: pytest.MonkeyPatch, tag: str, edit: Any) -> None:
     """Simulations whose scenario name is ``tag`` run on a copy of their model with
-    ``edit(model)`` applied (their MjData made again for it)."""
+    ``edit(model)`` applied (from the same start state)."""
 
     def init(self: Any, *args: Any, **kwargs: Any) -> None:
         _CHUNK_INIT(self, *args, **kwargs)
@@ -31,10 +31,7 @@ def _break_model(monkeypatch: pytest.MonkeyPatch, tag: str, edit: Any) -> None:
             if sc.name == tag:
                 m = copy.copy(self.models[i])
                 edit(m)
-                d = mujoco.MjData(m)
-                d.qpos[:] = self.datas[i].qpos
-                mujoco.mj_forward(m, d)
-                self.models[i], self.datas[i] = m, d
+                self.models[i] = m
 
     monkeypatch.setattr(engine._Chunk, "__init__", init)
 

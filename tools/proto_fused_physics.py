@@ -40,6 +40,27 @@ def loop_mj_step(models, datas, steps, substeps):  # type: ignore[no-untyped-def
                 _mj_step(models[i], datas[i])
 
 
+_mj_getState = numba.types.ExternalFunction(
+    "mj_getState", numba.types.void(numba.types.intp, numba.types.intp, numba.types.intp,
+                                    numba.types.intc))
+_mj_setState = numba.types.ExternalFunction(
+    "mj_setState", numba.types.void(numba.types.intp, numba.types.intp, numba.types.intp,
+                                    numba.types.intc))
+SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+
+@numba.njit(cache=True, nogil=True)
+def loop_one_data(model, data, rows, steps, substeps):  # type: ignore[no-untyped-def]
+    """One MjData for all: each simulation's integration state in, mj_step, out."""
+    for _ in range(steps):
+        for i in range(rows.shape[0]):
+            addr = rows.ctypes.data + i * rows.shape[1] * 8
+            _mj_setState(model, data, addr, SPEC)
+            for _s in range(substeps):
+                _mj_step(model, data)
+            _mj_getState(model, data, addr, SPEC)
+
+
 @numba.njit(cache=True, nogil=True)
 def loop_mjb_step(batch, steps, substeps):  # type: ignore[no-untyped-def]
     bad = 0
@@ -95,6 +116,15 @@ def main() -> None:
         c0 = time.process_time()
         loop_mj_step(ma, da, args.steps, 1)
         res["numba -> mj_step"] = (time.process_time() - c0) / (args.steps * n)
+        # numba -> one MjData, state rows swapped in and out
+        one = mujoco.MjData(plant.model)
+        rows = np.zeros((n, mujoco.mj_stateSize(plant.model, SPEC)))
+        for i in range(n):
+            mujoco.mj_getState(plant.model, datas[i], rows[i], SPEC)
+        loop_one_data(plant.model._address, one._address, rows, 1, 1)
+        c0 = time.process_time()
+        loop_one_data(plant.model._address, one._address, rows, args.steps, 1)
+        res["numba -> one MjData, state swapped"] = (time.process_time() - c0) / (args.steps * n)
         # numba -> mjb_step on a C batch
         cb = lib.mjb_makeBatch(ctypes.c_void_p(plant.model._address), n, None, None, 0)
         assert cb

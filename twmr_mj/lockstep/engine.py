@@ -11,8 +11,9 @@ One control step for all simulations at once (the scalar ``loop.run`` step, same
 
 The steps of a block of 1000 run in one compiled call (``fused.run_steps``: the step above is
 ``kernels.control_step``, the physics MuJoCo's C ``mj_step`` on each simulation's own
-MjModel / MjData); per block, Python draws the noise rows, samples the references (each
-reference once, ``sample_array``), folds the metrics and checks MuJoCo's warnings.
+MjModel, its state row swapped into one shared MjData); per block, Python draws the noise
+rows, samples the references (each reference once, ``sample_array``), folds the metrics and
+checks MuJoCo's warnings.
 
 Everything that varies per run is per simulation: gains, seeds, initial offsets, references
 (simulations are sorted by controller and reference so each is a contiguous slice),
@@ -327,29 +328,44 @@ class _Chunk:
                     mi.actuator_gainprm[:] = 0.0
                     mi.actuator_biasprm[:] = 0.0
             self.models.append(models[key])
-        # and its MjData, at the start pose, after mj_forward (as Plant.reset)
+        # its state (mj_getState's integration state, a row of self.state) at the start pose
+        # after mj_forward (as Plant.reset); one MjData steps them all, each row swapped in
+        # and out (fused._physics: a per-simulation MjData made the step 1.3x dearer at 512
+        # simulations, for the memory it touched)
         a = self.a
         refs = [sc.make_reference() for sc in scs]
         pose0 = []
-        self.datas = []
-        for sc, p, ref, mi in zip(scs, pps, refs, self.models, strict=True):
-            d = mujoco.MjData(mi)
+        self.state = np.zeros((self.n, mujoco.mj_stateSize(model, fused.SPEC)))
+        self.data = mujoco.MjData(model)
+        for i, (sc, p, ref, mi) in enumerate(zip(scs, pps, refs, self.models, strict=True)):
+            d = self.data
+            mujoco.mj_resetData(mi, d)
             x0r, y0r, th0r = ref.initial_pose()
             dx, dy, dth = sc.initial_offset
             x, y, th = x0r + dx, y0r + dy, th0r + dth
             d.qpos[a:a + 3] = (x, y, p.R)
             d.qpos[a + 3:a + 7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
             mujoco.mj_forward(mi, d)
+            mujoco.mj_getState(mi, d, self.state[i], fused.SPEC)
             q = d.qpos.tolist()
             pose0.append((q[a], q[a + 1], yaw_from_quat_wxyz(*q[a + 3:a + 7])))
-            self.datas.append(d)
+        self.warns = np.zeros((self.n, fused.NWARN), dtype=np.int32)
         self.pose0 = pose0
         self.refs = refs
         self.n_steps = np.array([round(sc.duration / dt) for sc in scs], dtype=np.int64)
-        # the state rows control_step reads and writes (fused.run_steps copies them to and
-        # from each simulation's MjData around its mj_step)
-        self.state = {name: np.array([getattr(d, name) for d in self.datas])
-                      for name in ("qpos", "qvel", "ctrl", "qfrc_applied", "xfrc_applied")}
+
+    def view(self, name: str) -> np.ndarray:
+        """The (n, ...) view of MjData field ``name`` in the state rows (as Batch.bind)."""
+        bit = {"qpos": mujoco.mjtState.mjSTATE_QPOS, "qvel": mujoco.mjtState.mjSTATE_QVEL,
+               "ctrl": mujoco.mjtState.mjSTATE_CTRL,
+               "qfrc_applied": mujoco.mjtState.mjSTATE_QFRC_APPLIED,
+               "xfrc_applied": mujoco.mjtState.mjSTATE_XFRC_APPLIED}[name]
+        m = self.models[0]
+        start = mujoco.mj_stateSize(m, fused.SPEC & (int(bit) - 1))
+        size = mujoco.mj_stateSize(m, int(bit))
+        out = self.state[:, start:start + size].reshape(self.n, *getattr(self.data, name).shape)
+        assert np.shares_memory(out, self.state)
+        return out
 
     # ---- the run -------------------------------------------------------------------------
     def run(self, on_progress: Callable[[float], None] | None = None
@@ -429,11 +445,9 @@ class _Chunk:
         valid = np.full(n, BLOCK, dtype=np.int64)  # metric rows per sim in this block
         cnt = {k: np.zeros(n, dtype=np.int64) for k in ("meas", "drop", "outl", "sat", "sat_r",
                                                         "sat_l")}
-        # ---- the state rows control_step reads and writes (fused.run_steps syncs them with
-        # each simulation's MjData around its mj_step)
-        st = self.state
-        qpos, qvel = st["qpos"], st["qvel"]
-        ctrl, qfrc, xfrc = st["ctrl"], st["qfrc_applied"], st["xfrc_applied"]
+        # ---- the state rows' fields control_step reads and writes (views, as Batch.bind)
+        qpos, qvel = self.view("qpos"), self.view("qvel")
+        ctrl, qfrc, xfrc = self.view("ctrl"), self.view("qfrc_applied"), self.view("xfrc_applied")
         q_good = qpos.copy()
         ref_buf = np.zeros((7, BLOCK, n))
         ref_groups = _contiguous([_ref_key(sc) for sc in scs])
@@ -480,7 +494,8 @@ class _Chunk:
         inner_later = _inner_args(inners, first=False)
         ekf_args = (ekf._F, ekf._I, ekf._B, bool(ekf._has_q), float(ekf.dt))
         bad = np.zeros(n, dtype=np.int64)
-        phys = (fused.pointer_table(self.models, self.datas), scs[0].n_substeps,
+        phys = (np.array([m._address for m in self.models], dtype=np.intp), self.data._address,
+                fused.warning_address(self.data), self.state, self.warns, scs[0].n_substeps,
                 fused.jump_buffer(), fused.message_buffer())
         events = (n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good)
         stop_kind = np.zeros(n, dtype=np.int64)
@@ -575,8 +590,7 @@ class _Chunk:
 
     def _warnings(self) -> np.ndarray:
         """(n, mjNWARNING, 2) MuJoCo warning stats (lastinfo, number) of each simulation."""
-        return np.array([[d.warning.lastinfo, d.warning.number] for d in self.datas]
-                        ).transpose(0, 2, 1)
+        return self.warns.reshape(self.n, -1, 2)
 
     def _warning_text(self, i: int) -> str:
         w = self._warnings()[i]

@@ -4,22 +4,24 @@
 returning to Python: per step the events the Python loop handled (a run's duration ending,
 the ``faults.nan_at`` NaN, the stops on a non-finite state and on the tracking-error bound),
 one :func:`kernels.control_step` (unchanged: the same stages the classes' tests test), the
-kinematic slip, and ``n_substeps`` calls to MuJoCo's C ``mj_step`` per simulation, each on its
-own ``mjModel`` / ``mjData`` (materialized from the ``mujoco.batch.Batch`` the engine sets up,
-so every field the Batch expanded is in it). The engine calls it once per block of 1000 steps;
-what stays in Python is per block: noise rows, reference rows, metric folding, the MuJoCo
-warning check, stop texts.
+kinematic slip, and ``n_substeps`` calls to MuJoCo's C ``mj_step`` per simulation on its
+own ``mjModel`` (the base model with the fields its plant changes; equal ones shared) and one
+shared ``mjData``, into which the simulation's state row (``mj_getState``'s integration state:
+time, qpos, qvel, warm start, ctrl, applied forces) and warning counters are loaded before its
+step and saved after it, as a non-persistent ``mujoco.batch.Batch`` does (the step depends on
+nothing else: bit-identical to one MjData per simulation, which MuJoCo documents for its
+batch and the tests check against the scalar loop). The engine calls it once per block of
+1000 steps; what stays in Python is per block: noise rows, reference rows, metric folding,
+the MuJoCo warning check, stop texts.
 
 Why: with ``Batch.step`` and ``control_step`` called from Python every step, a step paid
 about 8 us of Python loop body, 5 us of argument unboxing and ``Batch.step``'s own overhead
-(it loads and saves each simulation's state row around ``mj_step``: about 1.1x a bare
-``mj_step``, measured by ``tools/proto_fused_physics.py``); called from here ``mj_step``
-costs 1.01-1.03x a bare one.
+(1.1-1.3x a bare ``mj_step``); called from here, on one hot MjData, ``mj_step`` costs
+1.04-1.09x a bare one at 128-512 simulations (one MjData per simulation: 1.13-1.32x, the
+memory it touches), measured by ``tools/proto_fused_physics.py``.
 
-The physics is bit for bit the scalar loop's: the loop calls ``mujoco.mj_step(model, data,
-n_substeps)`` on one persistent MjData, which is what this does (the control arrays, rows of
-(n, nq) etc. that ``control_step`` reads and writes, are copied into the simulation's MjData
-before its step and qpos, qvel copied back after it: exact copies).
+The control arrays ``control_step`` reads and writes (qpos, qvel, ctrl, qfrc_applied,
+xfrc_applied) are views of the state rows, as ``Batch.bind`` gives them.
 
 MuJoCo errors (``mju_error``): the Python bindings turn them into exceptions; a bare C call
 would end the process (MuJoCo's default handler prints the message and exits). While
@@ -53,8 +55,8 @@ from numba.extending import intrinsic
 
 from twmr_mj.lockstep import kernels
 
-__all__ = ["STOP_BOUND", "STOP_ERROR", "STOP_FINISHED", "STOP_NONFINITE", "errors_caught",
-           "jump_buffer", "message_buffer", "pointer_table", "run_steps"]
+__all__ = ["NWARN", "SPEC", "STOP_BOUND", "STOP_ERROR", "STOP_FINISHED", "STOP_NONFINITE",
+           "errors_caught", "jump_buffer", "message_buffer", "run_steps", "warning_address"]
 
 LIB = str(Path(mujoco.__file__).parent / f"libmujoco.so.{mujoco.__version__}")
 llvm.load_library_permanently(LIB)  # before any cached kernel that calls into it is loaded
@@ -69,6 +71,16 @@ MSG_LEN = 512
 # and aarch64 calling conventions)
 _mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
 _longjmp = types.ExternalFunction("longjmp", types.void(types.intp, types.intc))
+_mj_resetData = types.ExternalFunction("mj_resetData", types.void(types.intp, types.intp))
+# void mj_getState(const mjModel*, const mjData*, mjtNum* state, int sig), mj_setState alike
+_mj_getState = types.ExternalFunction(
+    "mj_getState", types.void(types.intp, types.intp, types.intp, types.intc))
+_mj_setState = types.ExternalFunction(
+    "mj_setState", types.void(types.intp, types.intp, types.intp, types.intc))
+SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+"""The state a simulation's row holds (mj_getState order): what mj_step's result depends on."""
+NWARN = 2 * int(mujoco.mjtWarning.mjNWARNING)
+"""int32s of mjData.warning: (lastinfo, number) per warning."""
 
 # the process's jump buffer (glibc's jmp_buf is 200 bytes on x86-64) and the message buffer
 _JMP = np.zeros(128, dtype=np.int64)
@@ -175,42 +187,39 @@ def errors_caught() -> Iterator[None]:
             slot.value = old
 
 
-def pointer_table(models: list[mujoco.MjModel], datas: list[mujoco.MjData]) -> np.ndarray:
-    """(n, 7) addresses: mjModel, mjData, and the data's qpos, qvel, ctrl, qfrc_applied,
-    xfrc_applied arrays."""
-    return np.array([[m._address, d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
-                      d.ctrl.ctypes.data, d.qfrc_applied.ctypes.data,
-                      d.xfrc_applied.ctypes.data]
-                     for m, d in zip(models, datas, strict=True)], dtype=np.intp)
+def warning_address(data: mujoco.MjData) -> int:
+    """The address of ``data.warning`` (mjWarningStat[mjNWARNING]: int lastinfo, number)."""
+    return int(data.warning.lastinfo.ctypes.data)
+
+
+@intrinsic
+def _i32_ptr(typingctx, addr):  # type: ignore[no-untyped-def]
+    """The address ``addr`` (an integer) as an int32 pointer."""
+    sig = types.CPointer(types.int32)(addr)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int32)))
+
+    return sig, codegen
 
 
 @_jit
-def _to_data(row, addr):  # type: ignore[no-untyped-def]
-    p = _f64_ptr(addr)
-    for k in range(row.shape[0]):
-        p[k] = row[k]
-
-
-@_jit
-def _from_data(row, addr):  # type: ignore[no-untyped-def]
-    p = _f64_ptr(addr)
-    for k in range(row.shape[0]):
-        row[k] = p[k]
-
-
-@_jit
-def _physics(i, ptrs, qpos, qvel, ctrl, qfrc, xfrc, nstep, jmp):  # type: ignore[no-untyped-def]
-    """Simulation i's rows into its MjData, ``nstep`` mj_step, qpos and qvel back; 1 on a
-    MuJoCo error (the rows keep the state before the step)."""
-    _to_data(qpos[i], ptrs[i, 2])
-    _to_data(qvel[i], ptrs[i, 3])
-    _to_data(ctrl[i], ptrs[i, 4])
-    _to_data(qfrc[i], ptrs[i, 5])
-    _to_data(xfrc[i].reshape(-1), ptrs[i, 6])
-    if _guarded_step(ptrs[i, 0], ptrs[i, 1], nstep, jmp):
+def _physics(i, models, data, warn_addr, state, warns, nstep, jmp):  # type: ignore[no-untyped-def]
+    """Simulation i's state row and warning counters into the shared MjData, ``nstep``
+    mj_step on its model, and back; 1 on a MuJoCo error (the row keeps the state before the
+    step; the MjData, whose stack the error left unbalanced, is reset)."""
+    row = state.ctypes.data + i * state.shape[1] * 8
+    m = models[i]
+    _mj_setState(m, data, row, SPEC)
+    w = _i32_ptr(warn_addr)
+    for c in range(warns.shape[1]):
+        w[c] = warns[i, c]
+    if _guarded_step(m, data, nstep, jmp):
+        _mj_resetData(m, data)
         return 1
-    _from_data(qpos[i], ptrs[i, 2])
-    _from_data(qvel[i], ptrs[i, 3])
+    _mj_getState(m, data, row, SPEC)
+    for c in range(warns.shape[1]):
+        warns[i, c] = w[c]
     return 0
 
 
@@ -224,18 +233,19 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
     ``act``, ``rows``, ``bad``: :func:`kernels.control_step`'s; ``sense`` its ``sense``
     without the per-step ``have`` flag, which is ``any_arrived[j]``; ``inner_first`` the
     inner loops' arguments for step 0 (no s_dot yet), ``inner`` for the later steps.
-    ``phys`` = (pointer table (n, 7) of :func:`pointer_table`, n_substeps, jump buffer
-    address, message buffer address). ``events`` = (n_steps (n,), nan_k (n,) the step of the
+    ``phys`` = (mjModel addresses (n,), the shared mjData's address, its warning array's
+    (:func:`warning_address`), the state rows (n, mj_stateSize(SPEC)) of which ``plant``'s
+    qpos ... xfrc_applied are views, the warning counters (n, NWARN) int32, n_substeps, jump
+    buffer address, message buffer address). ``events`` = (n_steps (n,), nan_k (n,) the step of the
     NaN fault or -1, slip (6, n) as ``Scenario.slip_disturbance``, has_slip_x, has_slip_y,
     slip_dx, slip_dy (n,) [m per step], q_good (n, nq) the last finite qpos). ``stops`` =
     (stop_kind, stop_k, valid (n,), err_dx, err_dy (n,) x_r - x, y_r - y at a bound stop,
     messages (n, MSG_LEN) uint8). Returns the step at which it ended: k_to, or the step at
     which no simulation was left.
     """
-    qpos, qvel, ctrl, qfrc, xfrc, a, dof_r = (plant[0], plant[1], plant[2], plant[3],
-                                              plant[4], plant[5], plant[6])
+    qpos, qvel, a, dof_r = plant[0], plant[1], plant[5], plant[6]
     active = flag_rows[3]
-    ptrs, nstep, jmp, msg_addr = phys
+    models, data, warn_addr, state, warns, nstep, jmp, msg_addr = phys
     n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good = events
     stop_kind, stop_k, valid, err_dx, err_dy, messages = stops
     has_enc, enc_r, enc_l, half_r, r_over_2l, arrived, nx, ny, nth = sense
@@ -299,7 +309,7 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
                 qpos[i, a] = qpos[i, a] + slip_dx[i]
             if has_slip_y and sd[4, i] <= t and t <= sd[5, i] and sd[3, i] != 0:
                 qpos[i, a + 1] = qpos[i, a + 1] + slip_dy[i]
-            if _physics(i, ptrs, qpos, qvel, ctrl, qfrc, xfrc, nstep, jmp):
+            if _physics(i, models, data, warn_addr, state, warns, nstep, jmp):
                 active[i] = False
                 stop_kind[i] = STOP_ERROR
                 stop_k[i] = k
