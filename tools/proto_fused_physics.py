@@ -1,9 +1,12 @@
 """Prototype (issue 11): the physics of a lockstep control step called from compiled code.
 
-Times, in CPU seconds per robot-step, in one run on the nominal circle plant (and on drawn
-spiral-sweep plants with --drawn): bare ``mujoco.mj_step`` (the floor), ``Batch.step`` from
-Python once per control step (today's engine physics), numba calling ``mj_step`` on one MjData
-per simulation directly, and numba calling the C batch API ``mjb_step`` once per step.
+Times, in CPU seconds per robot-step, in one run on the nominal plant with
+constant voltages: bare ``mujoco.mj_step`` (the floor), ``Batch.step`` from
+Python once per control step (the engine's physics before the compiled loop), numba calling
+``mj_step`` on one MjData per simulation, numba calling it on one shared MjData with each
+simulation's integration state swapped in and out (``mj_setState`` / ``mj_getState``: the
+engine's choice, ``twmr_mj.lockstep.fused``), and numba calling the C batch API ``mjb_step``
+once per step.
 
     .venv/bin/python tools/proto_fused_physics.py [--nsim 15 128] [--steps 3000]
 """
