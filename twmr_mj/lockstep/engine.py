@@ -1,4 +1,4 @@
-"""The lockstep loop: N scenario runs on one ``mujoco.batch.Batch``, mirroring ``loop.run``.
+"""The lockstep loop: N scenario runs stepped together in compiled code, mirroring ``loop.run``.
 
 One control step for all simulations at once (the scalar ``loop.run`` step, same order)::
 
@@ -7,28 +7,36 @@ One control step for all simulations at once (the scalar ``loop.run`` step, same
       [+ update] -> backstepping (eq 4.18) -> inner loop per controller slice (BSMC eq 4.31,
       BFSMC eq 4.42, PI) -> disturbances (eq 5.4 torque, chassis force) -> actuator (voltage
       eq 3.46 inverted and clipped, or ideal torque clipped to the traction limit) -> metrics
-      rows -> tracking-error bound -> kinematic slip -> Batch.step(nstep = n_substeps)
+      rows -> tracking-error bound -> kinematic slip -> mj_step x n_substeps per simulation
+
+The steps of a block of 1000 run in one compiled call (``fused.run_steps``: the step above is
+``kernels.control_step``, the physics MuJoCo's C ``mj_step`` on each simulation's own
+MjModel, its state row swapped into one shared MjData); per block, Python draws the noise
+rows, samples the references (each reference once, ``sample_array``), folds the metrics and
+checks MuJoCo's warnings.
 
 Everything that varies per run is per simulation: gains, seeds, initial offsets, references
-(simulations are sorted by controller and reference so each is a contiguous slice; each
-reference is evaluated once per block of 1000 steps with ``sample_array``), disturbances,
-wheel friction (``dof_frictionloss``), plant parameters (every model field in which the
-run's compiled model differs from the batch's is expanded and copied, so each simulation runs
-exactly the model the scalar path compiles; ``set_const`` is not called because the copied
-fields already are the compiled constants), torque mode, faults, estimator and pose rate.
-Simulations of one Batch share physics_dt, n_substeps and the robot; ``run_batch`` groups the
-scenarios by them and runs the groups one after the other, in chunks of at most ``nsim``
-(memory is flat: no traces, one chunk's buffers at a time).
+(simulations are sorted by controller and reference so each is a contiguous slice),
+disturbances, wheel friction (``dof_frictionloss``), plant parameters (every model field in
+which the run's compiled model differs from the base model is copied into its model, so each
+simulation runs exactly the model the scalar path compiles; ``mj_setConst`` is not called
+because the copied fields already are the compiled constants; simulations with equal models
+share one), torque mode, faults, estimator and pose rate. Simulations of one chunk share
+physics_dt, n_substeps and the robot; ``run_batch`` groups the scenarios by them and runs the
+groups one after the other, in chunks of at most ``nsim`` (memory is flat: no traces, one
+chunk's buffers at a time). Which fields may differ is ``mujoco.batch.MODEL_FIELDS``'s list
+(the fields a ``mujoco.batch.Batch`` can expand), so the models stay of one structure.
 
 Runs that stop (non-finite state, tracking error over ``limits.max_error``, a MuJoCo warning,
-a ``SimulationError``) are dropped from the ``Batch.step`` ids and reported alone; the others
-go on. Results equal ``loop.run``'s bit for bit (``tests/test_lockstep_engine.py``): the
-transcendentals numpy computes differently from ``math`` (atan2, tanh, hypot) go through
-``math`` (``vec.math_map``).
+a MuJoCo error, caught per simulation: ``fused``) are masked out and reported alone; the
+others go on. Results equal ``loop.run``'s bit for bit (``tests/test_lockstep_engine.py``,
+``tests/test_lockstep_fused.py``): the transcendentals numpy computes differently from
+``math`` (atan2, tanh, hypot) go through ``math`` (``vec.math_map``) or the C library's.
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from collections.abc import Callable, Sequence
@@ -37,12 +45,12 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from mujoco.batch import MODEL_FIELDS, Batch, SimulationError
+from mujoco.batch import MODEL_FIELDS
 
 from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.controllers.sliding import NominalModel
 from twmr_mj.ground import Ground
-from twmr_mj.lockstep import kernels
+from twmr_mj.lockstep import fused
 from twmr_mj.lockstep.controllers import (
     BatchedBackstepping,
     BatchedBFSMC,
@@ -153,7 +161,8 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 1, nsim: int = 51
 
     Args:
         scenarios: the runs.
-        nthread: threads of each ``mujoco.batch.Batch``.
+        nthread: accepted for compatibility (>= 1); the steps run on the calling thread
+            (parallel work: one batch per worker process, ``--workers``).
         nsim: simulations per Batch at most (chunks of at most this many; >= 1).
         plant_params: the MuJoCo plants' parameters: one set for all, one per scenario
             (None entries: the scenario's own), or None (``Scenario.plant_params()``).
@@ -294,12 +303,12 @@ def _col(values: Sequence[float]) -> np.ndarray:
 
 
 class _Chunk:
-    """One Batch of compatible runs: build, step, finish."""
+    """One chunk of compatible runs: build, step, finish."""
 
     def __init__(self, scs: list[Scenario], pps: list[RobotParams], base: RobotParams,
                  nthread: int) -> None:
         self.scs, self.pps = scs, pps
-        n = self.n = len(scs)
+        self.n = len(scs)
         sc0 = scs[0]
         self.dt = dt = sc0.control_dt
         if any(sc.control_dt != dt for sc in scs):
@@ -313,44 +322,68 @@ class _Chunk:
         self.dof_r, self.dof_l = (int(m.jnt_dofadr[m.joint(f"wheel_{s}").id])
                                   for s in ("right", "left"))
         self.chassis = m.body("chassis").id
-        b = self.b = Batch(model, n, nthread, persistent=True)
-        per_sim = [dict(_model_fields(base, p, ground)) for p in pps]
-        for name in sorted({f for fields in per_sim for f in fields}):
-            arr = b.expand(name)
-            for i, fields in enumerate(per_sim):
-                if name in fields:
-                    arr[i] = fields[name]
-        fl = b.expand("dof_frictionloss")
-        for i, sc in enumerate(scs):
-            fl[i, self.dof_r], fl[i, self.dof_l] = sc.friction
         self.torque_mode = np.array([sc.plant == "torque" for sc in scs])
-        if self.torque_mode.any():
-            g, bias = b.expand("actuator_gainprm"), b.expand("actuator_biasprm")
-            g[self.torque_mode] = 0.0
-            bias[self.torque_mode] = 0.0
-        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
-        qpos = b.bind("qpos")
+        # each simulation's model: the base model with the fields in which its plant's
+        # compiled model differs, its wheel friction and, in torque mode, no motor gain or
+        # bias; simulations whose models are equal share one (cache: a model copy each would
+        # make the step slower for the memory it touches)
+        models: dict[Any, mujoco.MjModel] = {}
+        self.models = []
+        for sc, p, tm in zip(scs, pps, self.torque_mode.tolist(), strict=True):
+            fields = _model_fields(base, p, ground)
+            key = (tuple((name, v.tobytes()) for name, v in fields), tuple(sc.friction), tm)
+            if key not in models:
+                mi = models[key] = copy.copy(model)
+                for name, value in fields:
+                    getattr(mi, name)[...] = value
+                mi.dof_frictionloss[self.dof_r], mi.dof_frictionloss[self.dof_l] = sc.friction
+                if tm:
+                    mi.actuator_gainprm[:] = 0.0
+                    mi.actuator_biasprm[:] = 0.0
+            self.models.append(models[key])
+        # its state (mj_getState's integration state, a row of self.state) at the start pose
+        # after mj_forward (as Plant.reset); one MjData steps them all, each row swapped in
+        # and out (fused._physics: a per-simulation MjData made the step 1.3x dearer at 512
+        # simulations, for the memory it touched)
         a = self.a
         refs = [sc.make_reference() for sc in scs]
         pose0 = []
-        for i, (sc, p, ref) in enumerate(zip(scs, pps, refs, strict=True)):
+        self.state = np.zeros((self.n, mujoco.mj_stateSize(model, fused.SPEC)))
+        self.data = mujoco.MjData(model)
+        for i, (sc, p, ref, mi) in enumerate(zip(scs, pps, refs, self.models, strict=True)):
+            d = self.data
+            mujoco.mj_resetData(mi, d)
             x0r, y0r, th0r = ref.initial_pose()
             dx, dy, dth = sc.initial_offset
             x, y, th = x0r + dx, y0r + dy, th0r + dth
-            qpos[i, a:a + 3] = (x, y, p.R)
-            qpos[i, a + 3:a + 7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
-        b.forward()
-        for i in range(n):
-            q = qpos[i].tolist()
+            d.qpos[a:a + 3] = (x, y, p.R)
+            d.qpos[a + 3:a + 7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
+            mujoco.mj_forward(mi, d)
+            mujoco.mj_getState(mi, d, self.state[i], fused.SPEC)
+            q = d.qpos.tolist()
             pose0.append((q[a], q[a + 1], yaw_from_quat_wxyz(*q[a + 3:a + 7])))
+        self.warns = np.zeros((self.n, fused.NWARN), dtype=np.int32)
         self.pose0 = pose0
         self.refs = refs
         self.n_steps = np.array([round(sc.duration / dt) for sc in scs], dtype=np.int64)
 
+    def view(self, name: str) -> np.ndarray:
+        """The (n, ...) view of MjData field ``name`` in the state rows (as Batch.bind)."""
+        bit = {"qpos": mujoco.mjtState.mjSTATE_QPOS, "qvel": mujoco.mjtState.mjSTATE_QVEL,
+               "ctrl": mujoco.mjtState.mjSTATE_CTRL,
+               "qfrc_applied": mujoco.mjtState.mjSTATE_QFRC_APPLIED,
+               "xfrc_applied": mujoco.mjtState.mjSTATE_XFRC_APPLIED}[name]
+        m = self.models[0]
+        start = mujoco.mj_stateSize(m, fused.SPEC & (int(bit) - 1))
+        size = mujoco.mj_stateSize(m, int(bit))
+        out = self.state[:, start:start + size].reshape(self.n, *getattr(self.data, name).shape)
+        assert np.shares_memory(out, self.state)
+        return out
+
     # ---- the run -------------------------------------------------------------------------
     def run(self, on_progress: Callable[[float], None] | None = None
             ) -> list[BatchRunResult]:  # the hot loop, written flat
-        scs, n, dt, b, a = self.scs, self.n, self.dt, self.b, self.a
+        scs, n, dt, a = self.scs, self.n, self.dt, self.a
         dof_r, dof_l = self.dof_r, self.dof_l
         nominal = scs[0].nominal_params()  # the robot (run_batch groups by it), as loop.build
         model = NominalModel.from_params(nominal)
@@ -412,29 +445,22 @@ class _Chunk:
         # ---- limits and bookkeeping
         max_err = _col([sc.max_error for sc in scs])
         max_err_sq = max_err * max_err
-        nan_steps: dict[int, list[int]] = {}
-        for i, sc in enumerate(scs):
-            if sc.faults["nan_at"] > 0:
-                nan_steps.setdefault(round(sc.faults["nan_at"] / dt), []).append(i)
+        nan_k = np.array([round(sc.faults["nan_at"] / dt) if sc.faults["nan_at"] > 0 else -1
+                          for sc in scs], dtype=np.int64)
         n_steps = self.n_steps
         k_end = int(n_steps.max())
-        finish_steps = set(n_steps.tolist()) - {k_end}
         flag_rows = np.zeros((4, n), dtype=bool)  # sat, sat_r, sat_l, active
         active = flag_rows[3]
         active[:] = True
-        ids: np.ndarray | None = None
         reason = [""] * n
         t_stop = [0.0] * n
         steps_done = n_steps.copy()
-        snap: dict[int, dict[str, int]] = {}
         valid = np.full(n, BLOCK, dtype=np.int64)  # metric rows per sim in this block
         cnt = {k: np.zeros(n, dtype=np.int64) for k in ("meas", "drop", "outl", "sat", "sat_r",
                                                         "sat_l")}
-        warn_seen = np.zeros(n, dtype=np.int64)
-        # ---- live arrays
-        qpos, qvel = b.bind("qpos"), b.bind("qvel")
-        ctrl, qfrc, xfrc = b.bind("ctrl"), b.bind("qfrc_applied"), b.bind("xfrc_applied")
-        X, Y = qpos[:, a], qpos[:, a + 1]
+        # ---- the state rows' fields control_step reads and writes (views, as Batch.bind)
+        qpos, qvel = self.view("qpos"), self.view("qvel")
+        ctrl, qfrc, xfrc = self.view("ctrl"), self.view("qfrc_applied"), self.view("xfrc_applied")
         q_good = qpos.copy()
         ref_buf = np.zeros((7, BLOCK, n))
         ref_groups = _contiguous([_ref_key(sc) for sc in scs])
@@ -448,25 +474,8 @@ class _Chunk:
         for row, j in ((6, 0), (7, 1), (8, 2)):  # zx, zy, zth: the start pose
             scratch_rows[row] = [p[j] for p in self.pose0]
         hypot = math.hypot
-        substeps = scs[0].n_substeps
         has_enc = streams.has_encoder_noise
         enc_r, enc_l = streams.enc
-
-        def stop(i: int, k: int, why: str, rows_in_block: int) -> None:
-            nonlocal ids
-            active[i] = False
-            reason[i] = why
-            t_stop[i] = k * dt
-            steps_done[i] = k + 1
-            valid[i] = rows_in_block
-            snapshot(i)
-            ids = np.flatnonzero(active).astype(np.int32)
-
-        def snapshot(i: int) -> None:  # the EKF counters when run i ends
-            snap[i] = {"ekf_updates": int(ekf.n_updates[i]),
-                       "ekf_rejected": int(ekf.n_rejected[i]),
-                       "ekf_predict_only": int(ekf.n_predict_only[i]),
-                       "ekf_reacquired": int(ekf.n_reacquired[i])}
 
         def finish_block(k0: int, rows: int) -> None:
             # the position error of the block's rows (math.hypot, as the scalar loop)
@@ -481,9 +490,10 @@ class _Chunk:
             cnt["sat_r"] += (sat_r_buf[:rows] & mask).sum(axis=0)
             cnt["sat_l"] += (sat_l_buf[:rows] & mask).sum(axis=0)
 
-        # ---- the compiled step's arguments (kernels.control_step documents each)
+        # ---- the compiled loop's arguments (fused.run_steps, kernels.control_step)
         plant_args = (qpos, qvel, ctrl, qfrc, xfrc, a, dof_r, dof_l, self.chassis)
         nx, ny, nth = streams.noise
+        sense = (has_enc, enc_r, enc_l, half_r, r_over_2l, streams.arrived, nx, ny, nth)
         act = (has_td, td, has_force, fd, all_torque, any_torque, torque_mode, float(vpt),
                float(emf), v_max_r, v_max_l, float(tau_max), max_err_sq)
         rows_buf = (metrics.tau_r, metrics.tau_l, metrics.sat, sat_r_buf, sat_l_buf,
@@ -491,101 +501,90 @@ class _Chunk:
         est_code = np.array([_EST_CODE[e] for e in est], dtype=np.int64)
         spans = {type(inner): (lo, hi) for inner, lo, hi in inners}
         slices = tuple(spans.get(kind, (0, 0)) for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI))
-        inner_args = _inner_args(inners, first=True)
+        inner_first = _inner_args(inners, first=True)
+        for inner, _, _ in inners:  # the sliding loops' s_dot filter runs from the 2nd step
+            inner._has_prev = True
+        inner_later = _inner_args(inners, first=False)
         ekf_args = (ekf._F, ekf._I, ekf._B, bool(ekf._has_q), float(ekf.dt))
-        first_step = True
         bad = np.zeros(n, dtype=np.int64)
-        k0 = 0
-        rows = 0
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            for k in range(k_end):
-                j = k - k0
-                if k % BLOCK == 0:
-                    if k:
-                        finish_block(k0, rows)
-                        if on_progress is not None:
-                            on_progress(n * BLOCK / k_end)
-                    k0, j = k, 0
-                    rows = min(BLOCK, k_end - k)
-                    valid[:] = np.where(active, BLOCK, 0)
-                    streams.fill(k, rows, active)
-                    for key, lo, hi in ref_groups:
-                        kk = min(k + BLOCK, ref_len[key])
-                        if kk <= k:
-                            continue
-                        smp = ref_of[key].sample_array(np.arange(k, kk) * dt)
-                        ref_buf[:, :kk - k, lo:hi] = smp.T[:, :, None]
-                if k in finish_steps:  # runs of a shorter duration end here
-                    for i in np.flatnonzero(active & (n_steps == k)).tolist():
-                        active[i] = False
-                        valid[i] = j
-                        snapshot(i)
-                    ids = np.flatnonzero(active).astype(np.int32)
-                if ids is not None and ids.size == 0:
+        phys = (np.array([m._address for m in self.models], dtype=np.intp), self.data._address,
+                fused.warning_address(self.data), self.state, self.warns, scs[0].n_substeps,
+                fused.jump_buffer(), fused.message_buffer())
+        events = (n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good)
+        stop_kind = np.zeros(n, dtype=np.int64)
+        stop_k = np.zeros(n, dtype=np.int64)
+        err_dx, err_dy = np.zeros(n), np.zeros(n)
+        messages = np.zeros((n, fused.MSG_LEN), dtype=np.uint8)
+        stops = (stop_kind, stop_k, valid, err_dx, err_dy, messages)
+        done = np.zeros(n, dtype=bool)  # stops already turned into reasons
+
+        def record_stops() -> None:
+            for i in np.flatnonzero((stop_kind != 0) & ~done).tolist():
+                done[i] = True
+                kind, k = int(stop_kind[i]), int(stop_k[i])
+                if kind == fused.STOP_FINISHED:
+                    continue
+                t_stop[i] = k * dt
+                steps_done[i] = k + 1
+                if kind == fused.STOP_NONFINITE:
+                    g = q_good[i].tolist()
+                    x0, y0 = g[a], g[a + 1]
+                    t0 = yaw_from_quat_wxyz(*g[a + 3:a + 7])
+                    reason[i] = (f"non-finite state; last good pose x = {x0:.4f} m, "
+                                 f"y = {y0:.4f} m, theta = {t0:.4f} rad")
+                elif kind == fused.STOP_BOUND:
+                    reason[i] = (f"tracking error {hypot(err_dx[i], err_dy[i]):.3f} m passed "
+                                 f"the bound limits.max_error = {scs[i].max_error} m")
+                else:
+                    text = bytes(messages[i]).split(b"\0", 1)[0].decode(errors="replace")
+                    reason[i] = f"MuJoCo error: {text}"
+
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"), \
+                fused.errors_caught():
+            for k0 in range(0, k_end, BLOCK):
+                rows = min(BLOCK, k_end - k0)
+                valid[:] = np.where(active, BLOCK, 0)
+                streams.fill(k0, rows, active)
+                for key, lo, hi in ref_groups:
+                    kk = min(k0 + BLOCK, ref_len[key])
+                    if kk <= k0:
+                        continue
+                    smp = ref_of[key].sample_array(np.arange(k0, kk) * dt)
+                    ref_buf[:, :kk - k0, lo:hi] = smp.T[:, :, None]
+                any_arrived = np.array(streams.any_arrived, dtype=bool)
+                k = fused.run_steps(k0, k0 + rows, k0, dt, est_code, plant_args, sense,
+                                    any_arrived, scratch_rows, flag_rows, ekf_args, outer._K,
+                                    ref_buf, slices, inner_first, inner_later, act, rows_buf,
+                                    bad, phys, events, stops)
+                record_stops()
+                if k < k0 + rows:  # no simulation left
+                    finish_block(k0, rows)
                     break
-                if k in nan_steps:
-                    for i in nan_steps[k]:
-                        if active[i]:
-                            qvel[i, dof_r] = math.nan
-                # the whole step but the physics, compiled (kernels.control_step)
-                t = k * dt
-                n_bad = kernels.control_step(
-                    j, t, k > 0, est_code, plant_args,
-                    (has_enc, enc_r, enc_l, half_r, r_over_2l, streams.any_arrived[j],
-                     streams.arrived, nx, ny, nth), scratch_rows, flag_rows, ekf_args,
-                    outer._K, ref_buf, slices, inner_args, act, rows_buf, bad)
-                if first_step:  # the sliding loops' s_dot filter runs from the second step
-                    for inner, _, _ in inners:
-                        inner._has_prev = True
-                    inner_args = _inner_args(inners, first=False)
-                    first_step = False
-                if n_bad:
-                    for i in np.flatnonzero(bad == 1).tolist():  # non-finite state
-                        g = q_good[i].tolist()
-                        x0, y0 = g[a], g[a + 1]
-                        t0 = yaw_from_quat_wxyz(*g[a + 3:a + 7])
-                        stop(i, k, f"non-finite state; last good pose x = {x0:.4f} m, "
-                                   f"y = {y0:.4f} m, theta = {t0:.4f} rad", j)
-                        qpos[i] = q_good[i]
-                        qvel[i] = 0.0
-                    for i in np.flatnonzero(bad == 2).tolist():  # the tracking-error bound
-                        x_r, y_r = ref_buf[0, j, i], ref_buf[1, j, i]
-                        stop(i, k, f"tracking error {hypot(x_r - X[i], y_r - Y[i]):.3f}"
-                                   f" m passed the bound limits.max_error = "
-                                   f"{scs[i].max_error} m", j + 1)
-                    if not active.any():
-                        break
-                np.copyto(q_good, qpos)
-                # kinematic slip: the chassis moves by (vx dt, vy dt) inside its window
-                if has_slip_x:
-                    np.add(X, slip_dx, out=X, where=(sd[1] <= t) & (t <= sd[2]) & (sd[0] != 0))
-                if has_slip_y:
-                    np.add(Y, slip_dy, out=Y, where=(sd[4] <= t) & (t <= sd[5]) & (sd[3] != 0))
-                try:
-                    b.step(ids=ids, nstep=substeps)
-                except SimulationError as exc:
-                    for i in np.asarray(exc.ids).tolist():
-                        if active[i]:
-                            stop(i, k, f"MuJoCo error: {b.error(i)}", j + 1)
-                if k % 1000 == 999:
-                    wn = b.warning[:, :, 1].sum(axis=1)
-                    for i in np.flatnonzero((wn > warn_seen) & active).tolist():
-                        stop(i, k, self._warning_text(i), j + 1)
-            else:
-                k = k_end
-            finish_block(k0, rows)
+                if rows == BLOCK:  # MuJoCo warnings stop a run at the end of a whole block
+                    wn = self._warnings()[:, :, 1].sum(axis=1)
+                    for i in np.flatnonzero((wn > 0) & active).tolist():
+                        active[i] = False
+                        reason[i] = self._warning_text(i)
+                        t_stop[i] = (k0 + rows - 1) * dt
+                        steps_done[i] = k0 + rows
+                        valid[i] = rows
+                finish_block(k0, rows)
+                if on_progress is not None and k0 + BLOCK < k_end:
+                    on_progress(n * BLOCK / k_end)
         # ---- finish
-        wn_all = b.warning[:, :, 1].sum(axis=1)
+        wn_all = self._warnings()[:, :, 1].sum(axis=1)
         out: list[BatchRunResult] = []
         for i, sc in enumerate(scs):
             if not reason[i] and wn_all[i]:
                 reason[i] = self._warning_text(i)
                 t_stop[i] = (int(n_steps[i]) - 1) * dt
                 steps_done[i] = n_steps[i]
-            e_counts = snap.get(i) or {
-                "ekf_updates": int(ekf.n_updates[i]), "ekf_rejected": int(ekf.n_rejected[i]),
-                "ekf_predict_only": int(ekf.n_predict_only[i]),
-                "ekf_reacquired": int(ekf.n_reacquired[i])}
+            # the EKF's counters stay as they were when the run stopped (every stage skips
+            # the simulations that are not active)
+            e_counts = {"ekf_updates": int(ekf.n_updates[i]),
+                        "ekf_rejected": int(ekf.n_rejected[i]),
+                        "ekf_predict_only": int(ekf.n_predict_only[i]),
+                        "ekf_reacquired": int(ekf.n_reacquired[i])}
             counts = {"steps": int(steps_done[i]), "saturated_steps": int(cnt["sat"][i]),
                       "ekf_updates": e_counts["ekf_updates"],
                       "ekf_rejected": e_counts["ekf_rejected"],
@@ -602,8 +601,12 @@ class _Chunk:
                                       t_stop=t_stop[i] if reason[i] else sc.duration))
         return out
 
+    def _warnings(self) -> np.ndarray:
+        """(n, mjNWARNING, 2) MuJoCo warning stats (lastinfo, number) of each simulation."""
+        return self.warns.reshape(self.n, -1, 2)
+
     def _warning_text(self, i: int) -> str:
-        w = self.b.warning[i]
+        w = self._warnings()[i]
         for j in range(w.shape[0]):
             if w[j, 1]:
                 return f"MuJoCo warning {mujoco.mjtWarning(j).name} (x{int(w[j, 1])})"
