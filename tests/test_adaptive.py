@@ -204,12 +204,14 @@ def test_adaptive_scenarios_start_from_the_base_controllers_tuned_gains(
     assert p.inner.adaptation.k_v != k0  # type: ignore[attr-defined]
 
 
-def test_adaptive_controllers_run_on_the_scalar_loop_in_batch_work() -> None:
+def test_adaptive_controllers_run_on_the_batch_engine_in_batch_work() -> None:
+    """tune / sweep / study hand absmc / abfsmc to the lockstep engine (its compiled copies,
+    lockstep.controllers.BatchedABSMC / BatchedABFSMC), with the scalar loop's numbers."""
     from twmr_mj.tuning import batch
 
-    assert plugins.is_builtin("absmc") and not plugins.on_batch_engine("absmc")
+    assert all(plugins.is_builtin(c) and plugins.on_batch_engine(c)
+               for c in ("absmc", "abfsmc"))
     base = scenario.load("circle", ["duration=0.5"]).as_dict()
-    # two bsmc runs: a chunk of one run differs from the scalar loop by 1 ulp on main too
     tasks = [batch.RunTask({**base, "controller": c}, tag=c)
              for c in ("bsmc", "absmc", "bsmc", "abfsmc")]
     with batch.open_executor(1) as pool:

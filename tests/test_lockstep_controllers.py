@@ -106,3 +106,78 @@ def test_pi_matches_scalar() -> None:
 def test_bad_gain_names_it() -> None:
     with pytest.raises(ValueError, match="k2"):
         BatchedBackstepping([1.0], [-1.0], [1.0])
+
+
+# ---- the adaptive loops (controllers.adaptive) against their scalar twins -------------------
+def _adaptive_law(rng: np.random.Generator, i: int) -> dict[str, float]:
+    """Per-simulation law parameters; every fourth simulation with gamma = 0 on one channel."""
+    return {"gamma_v": 0.0 if i % 4 == 0 else float(rng.uniform(0.5, 200)),
+            "gamma_w": float(rng.uniform(0.5, 200)), "eps_v": float(rng.uniform(0.05, 1.5)),
+            "eps_w": float(rng.uniform(0.05, 1.5)), "k_min_ratio": float(rng.uniform(0.1, 1)),
+            "k_max_ratio": float(rng.uniform(1, 5))}
+
+
+def _drive_adaptive(batched, scalars, rng, steps=300, sat_p=0.2):  # type: ignore[no-untyped-def]
+    """As _drive, and the gains in use (K_n) equal every step."""
+    gains = scalars[0]._GAINS
+    decayed = 0
+    for _ in range(steps):
+        args = [rng.uniform(-2, 2, N) for _ in range(6)]
+        tr, tl = batched.torque(*args)
+        sat = rng.random(N) < sat_p
+        batched.notify_saturation(sat)
+        for i, s in enumerate(scalars):
+            want = s.torque(*(float(x[i]) for x in args))
+            s.notify_saturation(bool(sat[i]))
+            assert (float(tr[i]), float(tl[i])) == want, i
+            assert (float(batched.k_v[i]), float(batched.k_w[i])) == (
+                getattr(s, gains[0]), getattr(s, gains[1])), i
+            decayed += s.adaptation.k_w < s.adaptation.k0_w
+    assert batched.n_held.tolist() == [s.adaptation.n_held for s in scalars]
+    assert batched.n_frozen.tolist() == [s.n_frozen for s in scalars]
+    # the law moved the gains and met both bounds somewhere (the test exercises every branch)
+    ad = [s.adaptation for s in scalars]
+    assert any(a.k_v == a.kmax_v for a in ad) and decayed > 0
+    assert sum(a.n_held for a in ad) > 0
+
+
+def test_absmc_matches_scalar() -> None:
+    from twmr_mj.controllers.adaptive import ABSMC
+    from twmr_mj.lockstep.controllers import BatchedABSMC
+
+    rng = _rng(6)
+    g = rng.uniform(0.05, 20, (5, N))
+    laws = [_adaptive_law(rng, i) for i in range(N)]
+
+    def make(i: int) -> ABSMC:
+        return ABSMC(*g[:, i].tolist(), DT, **laws[i])
+
+    batched = BatchedABSMC([make(i) for i in range(N)])
+    _drive_adaptive(batched, [make(i) for i in range(N)], rng)
+
+
+def test_abfsmc_matches_scalar() -> None:
+    from twmr_mj.controllers.adaptive import ABFSMC
+    from twmr_mj.lockstep.controllers import BatchedABFSMC
+
+    rng = _rng(7)
+    b = rng.uniform(1, 20, (2, N))
+    fv, fw = rng.uniform(0.01, 10, (2, 3, N))
+    fv[1] *= 0.01
+    fw[1] *= 0.01
+    laws = [_adaptive_law(rng, i) for i in range(N)]
+
+    def make(i: int) -> ABFSMC:
+        return ABFSMC(b[0, i], b[1, i], fv[0, i], fv[1, i], fv[2, i], fw[0, i], fw[1, i],
+                      fw[2, i], DT, **laws[i])
+
+    batched = BatchedABFSMC([make(i) for i in range(N)])
+    _drive_adaptive(batched, [make(i) for i in range(N)], rng)
+
+
+def test_empty_adaptive_loops_need_dt() -> None:
+    from twmr_mj.lockstep.controllers import BatchedABFSMC, BatchedABSMC
+
+    assert BatchedABSMC([], DT).n == 0 and BatchedABFSMC([], DT).n == 0
+    with pytest.raises(ValueError, match="dt"):
+        BatchedABSMC([])

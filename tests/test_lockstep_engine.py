@@ -165,3 +165,58 @@ def test_full_duration_equals_scalar() -> None:
     res = run_batch(scs)
     worst = max(_assert_same(sc, r, _scalar(sc)) for sc, r in zip(scs, res, strict=True))
     print(f"largest relative metric difference over {len(scs)} runs of 30 s: {worst:.3g}")
+
+
+ADAPTIVE_LAWS = (  # per-simulation laws mixed into one batch with the fixed-gain loops
+    [],
+    ["gains.{c}.gamma_v=40.0", "gains.{c}.gamma_w=40.0", "gains.{c}.eps_v=0.005"],
+    ["gains.{c}.gamma_w=0.0", "gains.{c}.k_max_ratio=1.5", "gains.{c}.k_min_ratio=0.9"],
+    ["gains.{c}.gamma_v=100.0", "plant_change.m=13.0", "plant_change.I=6.0",
+     "faults.voltage_limit_left=6.0", "disturbances.torque.step=0.3",
+     "disturbances.torque.step_until=0.6"],
+)
+
+
+def test_adaptive_loops_in_a_mixed_batch_equal_scalar() -> None:
+    """absmc / abfsmc (issue 17) beside bsmc / bfsmc in one batch, every scenario and four
+    laws (one saturating the left wheel, so growth is held): bit for bit loop.run, counts
+    included; the adaptation moved the gains (the law is exercised, not a fixed gain)."""
+    scs = []
+    for name in scenario.list_scenarios():
+        for c in ("absmc", "abfsmc", "bsmc"):
+            scs.append(scenario.load(name, [f"controller={c}", "duration=1.0"]))
+    for i, law in enumerate(ADAPTIVE_LAWS):
+        for c in ("absmc", "abfsmc"):
+            scs.append(scenario.load("infinity", [f"controller={c}", "duration=1.5",
+                                                  f"seed={i}", *(x.format(c=c) for x in law)]))
+    res = run_batch(scs, nsim=64)
+    worst = 0.0
+    for sc, r in zip(scs, res, strict=True):
+        worst = max(worst, _assert_same(sc, r, _scalar(sc)))
+        assert r.metrics == _scalar(sc).metrics
+    assert worst == 0.0
+    p = loop.build(scs[-1])
+    loop.finish(p, loop.steps(p))
+    ad = p.inner.adaptation  # type: ignore[attr-defined]
+    assert (ad.k_v, ad.k_w) != (ad.k0_v, ad.k0_w) and ad.n_held > 0
+
+
+@pytest.mark.parametrize("controller", ["absmc", "abfsmc"])
+def test_a_chunk_of_one_adaptive_run_equals_the_scalar_loop(controller: str) -> None:
+    sc = scenario.load("square", [f'controller="{controller}"', "duration=1.0",
+                                  f"gains.{controller}.gamma_v=30.0"])
+    (got,) = run_batch([sc], nsim=1)
+    want = loop.run(sc)
+    assert (got.metrics, got.counts) == (want.metrics, want.counts)
+
+
+def test_one_reference_two_controllers_the_later_group_shorter() -> None:
+    """A reference is evaluated for its longest run over every group of simulations that
+    shares it: with the later circle group (bsmc) shorter than the earlier one (bfsmc, 1.5 s)
+    and another reference between them, the bfsmc run lost its reference after 0.5 s (found
+    by the issue-17 work, where absmc / abfsmc groups came before a shorter bsmc one)."""
+    scs = [scenario.load("circle", ["controller=bfsmc", "duration=1.5"]),
+           scenario.load("infinity", ["controller=bfsmc", "duration=0.5"]),  # between them
+           scenario.load("circle", ["controller=bsmc", "duration=0.5"])]
+    for sc, r in zip(scs, run_batch(scs), strict=True):
+        assert _assert_same(sc, r, _scalar(sc)) == 0.0

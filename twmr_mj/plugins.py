@@ -50,10 +50,10 @@ ENTRY_POINT_GROUP = "twmr_mj.controllers"
 BUILTIN = ("bsmc", "bfsmc", "pi", "absmc", "abfsmc")
 ADAPTIVE = ("absmc", "abfsmc")
 """The adaptive loops (issue 17): ``compare`` runs them only when named (``--controller``)."""
-BATCH_ENGINE = ("bsmc", "bfsmc", "pi")
-"""The built-ins the lockstep batch engine has compiled copies of; the others (the adaptive
-``absmc`` / ``abfsmc``, issue 17) run on the scalar loop in ``tune`` / ``sweep`` / ``study``,
-as the plug-ins do."""
+BATCH_ENGINE = ("bsmc", "bfsmc", "pi", "absmc", "abfsmc")
+"""The built-ins the lockstep batch engine has compiled copies of (all of them, the adaptive
+loops of issue 17 included); plug-ins run on the scalar loop in ``tune`` / ``sweep`` /
+``study``."""
 
 
 class PluginError(ValueError):

@@ -252,12 +252,13 @@ class ABFSMC(_Adaptive):
 
     Attributes:
         k_u_v, k_u_w: the gains in use this step; ``n_held`` as :class:`ABSMC`.
+        terms: the two channels' ``FuzzySlidingTerm(k_s, k_sdot, 1)`` (unit output gain).
 
     Raises:
         ValueError: a gain out of range (the message names it).
     """
 
-    __slots__ = ("_ad", "_f1", "_f2", "k_u_v", "k_u_w")
+    __slots__ = ("_ad", "_f1", "_f2", "k_u_v", "k_u_w", "terms")
     _GAINS = ("k_u_v", "k_u_w")
 
     def __init__(
@@ -270,8 +271,9 @@ class ABFSMC(_Adaptive):
         super().__init__(beta_v, beta_w, dt, model, s_dot_tau)
         self.k_u_v = _check("k_u_v", k_u_v)
         self.k_u_w = _check("k_u_w", k_u_w)
-        self._f1 = FuzzySlidingTerm(k_s_v, k_sdot_v, 1.0).fast
-        self._f2 = FuzzySlidingTerm(k_s_w, k_sdot_w, 1.0).fast
+        self.terms = (FuzzySlidingTerm(k_s_v, k_sdot_v, 1.0),
+                      FuzzySlidingTerm(k_s_w, k_sdot_w, 1.0))  # unit output: K_i(t) scales
+        self._f1, self._f2 = self.terms[0].fast, self.terms[1].fast
         self._ad = _Adaptation(self.k_u_v, self.k_u_w, gamma_v, gamma_w, eps_v, eps_w,
                                k_min_ratio, k_max_ratio)
 

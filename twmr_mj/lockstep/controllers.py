@@ -16,7 +16,10 @@ Equations (one element per simulation; see the scalar modules for the derivation
 * surface, eq 4.23: ``s = e_c + beta int(e_c)``, ``e_c = v_c - v`` (eq 4.21);
 * torque, eq 4.31 / 4.42: ``tau = E^-1 [v_c_dot + beta e_c + u]``, E^-1 of eq 4.29, with
   ``u = k tanh(s / alpha)`` (BSMC) or ``u = -k_u FLC(k_s s, k_sdot s_dot)`` (BFSMC);
-* PI: ``a = kp e_c + ki int(e_c)``, ``tau = E^-1 a``.
+* PI: ``a = kp e_c + ki int(e_c)``, ``tau = E^-1 a``;
+* adaptive gains (:mod:`twmr_mj.controllers.adaptive`, Plestan et al. 2010 eq 9):
+  ``K_n = clip(K_{n-1} + gamma K0 |s_{n-1}| sign(|s_{n-1}| - eps) dt, k_min, k_max)`` with the
+  growth of a clipped step dropped, then BSMC's / BFSMC's torque with K_n.
 
 Buffers are allocated once; each call overwrites the arrays it returns.
 """
@@ -27,6 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from twmr_mj.controllers.adaptive import ABFSMC, ABSMC
 from twmr_mj.controllers.backstepping import Backstepping
 from twmr_mj.controllers.fuzzy import FuzzySlidingTerm, FuzzySurface, default_surface
 from twmr_mj.controllers.sliding import BFSMC, BSMC, NominalModel, PIVelocity
@@ -34,6 +38,8 @@ from twmr_mj.lockstep import kernels
 from twmr_mj.lockstep.vec import FloatArray
 
 __all__ = [
+    "BatchedABFSMC",
+    "BatchedABSMC",
     "BatchedBFSMC",
     "BatchedBSMC",
     "BatchedBackstepping",
@@ -196,6 +202,12 @@ class BatchedBFSMC(_BatchedSliding):
         return self.tau_r, self.tau_l
 
 
+def _dt(dt: float | None) -> float:
+    if dt is None:
+        raise ValueError("an empty batched adaptive loop needs dt")
+    return dt
+
+
 def _zero(s: float, s_dot: float) -> float:
     return 0.0
 
@@ -218,4 +230,100 @@ class BatchedPI(_BatchedInner):
                w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(tau_R, tau_L)`` as ``PIVelocity.torque`` (v_c_dot, w_c_dot unused)."""
         kernels.pi_torque(self._prm, v_c, w_c, v, w)
+        return self.tau_r, self.tau_l
+
+
+class _BatchedAdaptive(_BatchedInner):
+    """The adaptation state of ``adaptive._Adaptation`` over n simulations, copied from the
+    scalar twins (one ``ABSMC`` / ``ABFSMC`` per simulation, which made every check): the
+    gains in use k_v, k_w (K_n), the pending rates r_v, r_w, K0, gamma, eps and the bounds,
+    and n_held. The sliding state (``_BatchedSliding``'s arrays) is laid out here from the
+    twins' constants (E^-1, dt, the s_dot filter) rather than from a nominal model."""
+
+    def __init__(self, twins: Sequence[ABSMC | ABFSMC], t0: ABSMC | ABFSMC) -> None:
+        same = ("dt", "_g", "_inv_dt", "_c_v", "_c_w")
+        for t in twins:
+            if any(getattr(t, a) != getattr(t0, a) for a in same):
+                raise ValueError("batched adaptive loop: every controller needs the same dt, "
+                                 "s_dot filter and nominal model")
+        self._init_state([t.beta_v for t in twins], [t.beta_w for t in twins], t0)
+        ads = [t.adaptation for t in twins]
+        self.k_v, self.k_w = _col([a.k0_v for a in ads]), _col([a.k0_w for a in ads])
+        self.r_v, self.r_w = np.zeros(self.n), np.zeros(self.n)
+        for name in ("k0_v", "k0_w", "gamma_v", "gamma_w", "eps_v", "eps_w", "kmin_v",
+                     "kmax_v", "kmin_w", "kmax_w"):
+            setattr(self, name, _col([getattr(a, name) for a in ads]))
+        self.n_held = np.zeros(self.n, dtype=np.int64)
+
+    def _init_state(self, beta_v: list[float], beta_w: list[float], t0: ABSMC | ABFSMC) -> None:
+        n = len(beta_v)
+        self.n = n
+        self.dt = t0.dt
+        self._c_v, self._c_w = t0._c_v, t0._c_w
+        self._g, self._inv_dt = t0._g, t0._inv_dt
+        self.beta_v, self.beta_w = _col(beta_v), _col(beta_w)
+        for name in ("e_v", "e_w", "int_v", "int_w", "_inc_v", "_inc_w", "s1", "s2", "s1_dot",
+                     "s2_dot", "u1", "u2"):
+            setattr(self, name, np.zeros(n))
+        self.saturated = np.zeros(n, dtype=bool)
+        self.n_frozen = np.zeros(n, dtype=np.int64)
+        self.tau_r, self.tau_l = np.empty(n), np.empty(n)
+        self._has_prev = False
+
+    def _pack_adaptive(self, floats: tuple[str, ...]) -> None:
+        self._F = kernels.pack(self, floats, self.n, np.float64)
+        self._I = kernels.pack(self, kernels.ADAPTIVE_INTS, self.n, np.int64)
+        self._B = kernels.pack(self, kernels.INNER_BOOLS, self.n, np.bool_)
+
+
+class BatchedABSMC(_BatchedAdaptive):
+    """:class:`~twmr_mj.controllers.adaptive.ABSMC` over n simulations (one scalar twin per
+    simulation gives its gains and law); ``k_v``, ``k_w`` are the gains in use (K_n)."""
+
+    def __init__(self, twins: Sequence[ABSMC], dt: float | None = None) -> None:
+        """``twins``: one scalar ABSMC per simulation; none (an empty loop) needs ``dt``."""
+        super().__init__(twins, twins[0] if twins else ABSMC(1.0, 1.0, 1.0, 1.0, 1.0,
+                                                             _dt(dt)))
+        self.alpha = _col([t.alpha for t in twins])
+        self._pack_adaptive(kernels.ABSMC_FLOATS)
+        self._scalars = (float(self.dt), float(self._g), float(self._inv_dt), float(self._c_v),
+                         float(self._c_w))
+        self._prm = kernels.absmc_args(self._F, self._I, self._B, *self._scalars)
+
+    def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
+               w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(tau_R, tau_L)`` as ``ABSMC.torque``."""
+        kernels.absmc_torque(self._has_prev, self._prm, v_c, w_c, v_c_dot, w_c_dot, v, w)
+        self._has_prev = True
+        return self.tau_r, self.tau_l
+
+
+class BatchedABFSMC(_BatchedAdaptive):
+    """:class:`~twmr_mj.controllers.adaptive.ABFSMC` over n simulations (scalar twins as
+    :class:`BatchedABSMC`); ``k_v``, ``k_w`` are the fuzzy output gains in use (K_n)."""
+
+    def __init__(self, twins: Sequence[ABFSMC], dt: float | None = None) -> None:
+        """``twins``: one scalar ABFSMC per simulation; none (an empty loop) needs ``dt``."""
+        t0 = twins[0] if twins else ABFSMC(1.0, 1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 1.0, _dt(dt))
+        super().__init__(twins, t0)
+        t1, t2 = [t.terms[0] for t in twins], [t.terms[1] for t in twins]
+        flc = t0.terms[0]._flc
+        u1 = BatchedFuzzyTerm([t.k_s for t in t1], [t.k_sdot for t in t1], [1.0] * self.n,
+                              flc)
+        u2 = BatchedFuzzyTerm([t.k_s for t in t2], [t.k_sdot for t in t2], [1.0] * self.n,
+                              flc)
+        if any(t._flc is not flc for t in (*t1, *t2)):
+            raise ValueError("BatchedABFSMC: every fuzzy term needs the same surface")
+        self.ks_v, self.ksd_v, self.ko_v = u1._gains
+        self.ks_w, self.ksd_w, self.ko_w = u2._gains
+        self._pack_adaptive(kernels.ABFSMC_FLOATS)
+        self._scalars = (float(self.dt), float(self._g), float(self._inv_dt), float(self._c_v),
+                         float(self._c_w), *u1._lookup)
+        self._prm = kernels.abfsmc_args(self._F, self._I, self._B, *self._scalars)
+
+    def torque(self, v_c: FloatArray, w_c: FloatArray, v_c_dot: FloatArray,
+               w_c_dot: FloatArray, v: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(tau_R, tau_L)`` as ``ABFSMC.torque``."""
+        kernels.abfsmc_torque(self._has_prev, self._prm, v_c, w_c, v_c_dot, w_c_dot, v, w)
+        self._has_prev = True
         return self.tau_r, self.tau_l

@@ -40,9 +40,12 @@ import numpy as np
 from mujoco.batch import MODEL_FIELDS, Batch, SimulationError
 
 from twmr_mj.angles import yaw_from_quat_wxyz
+from twmr_mj.controllers.adaptive import make_adaptive
 from twmr_mj.controllers.sliding import NominalModel
 from twmr_mj.lockstep import kernels
 from twmr_mj.lockstep.controllers import (
+    BatchedABFSMC,
+    BatchedABSMC,
     BatchedBackstepping,
     BatchedBFSMC,
     BatchedBSMC,
@@ -241,19 +244,25 @@ _EST_CODE = {"truth": 0, "measurement": 1, "ekf": 2}
 
 
 def _inner_args(inners: list[tuple[Any, int, int]], first: bool) -> tuple[Any, ...]:
-    """``kernels.control_step``'s ``inner``: (has_prev, F, I, B, scalars) of the BSMC, BFSMC
-    and PI loops of the chunk, an empty loop of that kind where the chunk has none (the
-    kernel's argument types stay the same)."""
+    """``kernels.control_step``'s ``inner``: (has_prev, F, I, B, scalars) of the BSMC, BFSMC,
+    PI, ABSMC and ABFSMC loops of the chunk, an empty loop of that kind where the chunk has
+    none (the kernel's argument types stay the same)."""
     by_kind = {type(inner): inner for inner, _, _ in inners}
     dt = inners[0][0].dt
     out = []
-    for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI):
+    for kind in _INNER_KINDS:
         inner = by_kind.get(kind) or _empty_inner(kind, dt)
         out.append((not first, inner._F, inner._I, inner._B, inner._scalars))
     return tuple(out)
 
 
+_INNER_KINDS = (BatchedBSMC, BatchedBFSMC, BatchedPI, BatchedABSMC, BatchedABFSMC)
+"""The inner loops of ``kernels.control_step``, in its ``slices`` / ``inner`` order."""
+
+
 def _empty_inner(kind: type, dt: float) -> Any:
+    if kind in (BatchedABSMC, BatchedABFSMC):
+        return kind([], dt)
     if kind is BatchedBSMC:
         return BatchedBSMC([], [], [], [], [], dt)
     if kind is BatchedBFSMC:
@@ -356,6 +365,9 @@ class _Chunk:
             if ctrl == "bsmc":
                 inner = BatchedBSMC(col("beta_v"), col("beta_w"), col("k_v"), col("k_w"),
                                     col("alpha"), dt, model=model)
+            elif ctrl in ("absmc", "abfsmc"):  # issue 17: twins give the gains and law
+                twins: Any = [make_adaptive(ctrl, sc.gains, dt, model) for sc in scs[lo:hi]]
+                inner = (BatchedABSMC if ctrl == "absmc" else BatchedABFSMC)(twins)
             elif ctrl == "bfsmc":
                 inner = BatchedBFSMC(col("beta_v"), col("beta_w"),
                                      BatchedFuzzyTerm(col("k_s_v"), col("k_sdot_v"),
@@ -426,7 +438,9 @@ class _Chunk:
         ref_buf = np.zeros((7, BLOCK, n))
         ref_groups = _contiguous([_ref_key(sc) for sc in scs])
         ref_of = {key: self.refs[lo] for key, lo, _ in ref_groups}
-        ref_len = {key: int(n_steps[lo:hi].max()) for key, lo, hi in ref_groups}
+        ref_len: dict[Any, int] = {}  # a reference's steps: the longest run of any group
+        for key, lo, hi in ref_groups:  # (one group per controller shares it)
+            ref_len[key] = max(ref_len.get(key, 0), int(n_steps[lo:hi].max()))
         sat_r_buf = np.zeros((BLOCK, n), dtype=bool)
         sat_l_buf = np.zeros((BLOCK, n), dtype=bool)
         ex_buf, ey_buf = np.zeros((BLOCK, n)), np.zeros((BLOCK, n))  # x - x_r, y - y_r
@@ -477,7 +491,7 @@ class _Chunk:
                     metrics.heading, ex_buf, ey_buf)
         est_code = np.array([_EST_CODE[e] for e in est], dtype=np.int64)
         spans = {type(inner): (lo, hi) for inner, lo, hi in inners}
-        slices = tuple(spans.get(kind, (0, 0)) for kind in (BatchedBSMC, BatchedBFSMC, BatchedPI))
+        slices = tuple(spans.get(kind, (0, 0)) for kind in _INNER_KINDS)
         inner_args = _inner_args(inners, first=True)
         ekf_args = (ekf._F, ekf._I, ekf._B, bool(ekf._has_q), float(ekf.dt))
         first_step = True

@@ -45,6 +45,8 @@ import numba
 import numpy as np
 
 __all__ = [
+    "abfsmc_torque",
+    "absmc_torque",
     "backstepping_command",
     "bfsmc_torque",
     "bsmc_torque",
@@ -263,6 +265,119 @@ def _notify(prm, lo, hi, sat):  # type: ignore[no-untyped-def]
         flag[li] = sat[lo + li]
 
 
+# ---- adaptive switching gains (controllers.adaptive: Plestan et al. 2010 eq 9) -------------
+# ``ad`` = (r_v, r_w, k0_v, k0_w, gamma_v, gamma_w, eps_v, eps_w, kmin_v, kmax_v, kmin_w,
+# kmax_w, n_held): the pending rates, the law's constants and bounds, the held-growth count.
+@_jit
+def _plestan_rate(k0, s, gamma, eps):  # type: ignore[no-untyped-def]
+    """``adaptive.plestan_rate``: gamma k0 |s| sign(|s| - eps) (0 on |s| = eps and for NaN)."""
+    a = abs(s)
+    if a > eps:
+        return gamma * k0 * a
+    if a < eps:
+        return -gamma * k0 * a
+    return 0.0
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def _adapt_commit(li, saturated, ad, dt, k_v, k_w):  # type: ignore[no-untyped-def]
+    """``_Adaptation.commit``: K_n = clip(K_{n-1} + r_{n-1} dt, k_min, k_max), the growth of a
+    step whose torque clipped dropped (no wind-up)."""
+    r_v, r_w, kmin_v, kmax_v, kmin_w, kmax_w, n_held = (ad[0], ad[1], ad[8], ad[9], ad[10],
+                                                        ad[11], ad[12])
+    rv = r_v[li]
+    rw = r_w[li]
+    if saturated and (rv > 0.0 or rw > 0.0):
+        n_held[li] += 1
+        rv = 0.0 if 0.0 < rv else rv  # Python's min(rv, 0.0)
+        rw = 0.0 if 0.0 < rw else rw
+    k = k_v[li] + rv * dt
+    hi = kmax_v[li]
+    lo = kmin_v[li]
+    k_v[li] = hi if k > hi else (lo if k < lo else k)
+    k = k_w[li] + rw * dt
+    hi = kmax_w[li]
+    lo = kmin_w[li]
+    k_w[li] = hi if k > hi else (lo if k < lo else k)
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def _adapt_pend(li, ad, s1, s2):  # type: ignore[no-untyped-def]
+    """``_Adaptation.pend``: this step's rates, committed at the next."""
+    ad[0][li] = _plestan_rate(ad[2][li], s1, ad[4][li], ad[6][li])
+    ad[1][li] = _plestan_rate(ad[3][li], s2, ad[5][li], ad[7][li])
+
+
+@_jit
+def _absmc(has_prev, prm, lo, hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
+           bad):  # type: ignore[no-untyped-def]
+    """``ABSMC.torque``: commit K_n (saturation of the last step), the surfaces, pend the
+    rates, then BSMC's torque with u = K_n tanh(s / alpha) (eq 4.31)."""
+    st, dt, g, inv_dt, c_v, c_w, beta_v, beta_w, k_v, k_w, alpha, ad = prm
+    sat, s1, s2, u1, u2 = st[0], st[8], st[9], st[12], st[13]
+    for li in range(hi - lo):
+        i = lo + li
+        if not active[i] or bad[i]:
+            continue
+        _adapt_commit(li, sat[li], ad, dt, k_v, k_w)  # before _errors consumes the flag
+        ev, ew = _errors_surface(li, i, has_prev, st, dt, g, inv_dt, beta_v, beta_w, v_c, w_c,
+                                 v, w)
+        _adapt_pend(li, ad, s1[li], s2[li])
+        u1[li] = k_v[li] * math.tanh(s1[li] / alpha[li])
+        u2[li] = k_w[li] * math.tanh(s2[li] / alpha[li])
+        tv = c_v * (v_c_dot[i] + beta_v[li] * ev + u1[li])
+        tw = c_w * (w_c_dot[i] + beta_w[li] * ew + u2[li])
+        tau_r[i] = tv + tw
+        tau_l[i] = tv - tw
+
+
+@_jit
+def _abfsmc(has_prev, prm, lo, hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
+            bad):  # type: ignore[no-untyped-def]
+    """``ABFSMC.torque``: as :func:`_absmc` with u_i = K_i FLC_i(k_s s, k_sdot s_dot) (unit
+    output gain, eq 4.42)."""
+    (st, dt, g, inv_dt, c_v, c_w, beta_v, beta_w, table, nn, last, inv_step, fv, fw, k_v, k_w,
+     ad) = prm
+    sat, s1, s2, s1_dot, s2_dot, u1, u2 = st[0], st[8], st[9], st[10], st[11], st[12], st[13]
+    ks_v, ksd_v, ko_v = fv
+    ks_w, ksd_w, ko_w = fw
+    for li in range(hi - lo):
+        i = lo + li
+        if not active[i] or bad[i]:
+            continue
+        _adapt_commit(li, sat[li], ad, dt, k_v, k_w)
+        ev, ew = _errors_surface(li, i, has_prev, st, dt, g, inv_dt, beta_v, beta_w, v_c, w_c,
+                                 v, w)
+        _adapt_pend(li, ad, s1[li], s2[li])
+        u1[li] = k_v[li] * _fuzzy(table, nn, last, inv_step, ks_v[li], ksd_v[li], ko_v[li],
+                                  s1[li], s1_dot[li])
+        u2[li] = k_w[li] * _fuzzy(table, nn, last, inv_step, ks_w[li], ksd_w[li], ko_w[li],
+                                  s2[li], s2_dot[li])
+        tv = c_v * (v_c_dot[i] + beta_v[li] * ev + u1[li])
+        tw = c_w * (w_c_dot[i] + beta_w[li] * ew + u2[li])
+        tau_r[i] = tv + tw
+        tau_l[i] = tv - tw
+
+
+@_jit
+def absmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ignore[no-untyped-def]
+    """ABSMC over all of the controller's elements."""
+    n = v_c.shape[0]
+    active, bad = _all(n)
+    st = prm[0]
+    _absmc(has_prev, prm, 0, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active, bad)
+
+
+@_jit
+def abfsmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ignore[no-untyped-def]
+    """ABFSMC over all of the controller's elements."""
+    n = v_c.shape[0]
+    active, bad = _all(n)
+    st = prm[0]
+    _abfsmc(has_prev, prm, 0, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active,
+            bad)
+
+
 @_jit
 def bsmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ignore[no-untyped-def]
     """BSMC over all of the controller's elements (torques into its state's tau_r, tau_l)."""
@@ -471,6 +586,12 @@ SLIDING_FLOATS = (*INNER_FLOATS, "s1", "s2", "s1_dot", "s2_dot", "u1", "u2", "be
 BSMC_FLOATS = (*SLIDING_FLOATS, "k_v", "k_w", "alpha")
 BFSMC_FLOATS = (*SLIDING_FLOATS, "ks_v", "ksd_v", "ko_v", "ks_w", "ksd_w", "ko_w")
 PI_FLOATS = (*INNER_FLOATS, "kp_v", "ki_v", "kp_w", "ki_w")
+ADAPT_FLOATS = ("r_v", "r_w", "k0_v", "k0_w", "gamma_v", "gamma_w", "eps_v", "eps_w", "kmin_v",
+                "kmax_v", "kmin_w", "kmax_w")
+ABSMC_FLOATS = (*BSMC_FLOATS, *ADAPT_FLOATS)
+ABFSMC_FLOATS = (*SLIDING_FLOATS, "k_v", "k_w", "ks_v", "ksd_v", "ko_v", "ks_w", "ksd_w", "ko_w",
+                 *ADAPT_FLOATS)
+ADAPTIVE_INTS = ("n_frozen", "n_held")
 INNER_INTS = ("n_frozen",)
 INNER_BOOLS = ("saturated",)
 
@@ -515,6 +636,28 @@ def bfsmc_args(f, i, b, dt, g, inv_dt, c_v, c_w, table, nn, last, inv_step):  # 
     """BFSMC's ``prm`` from its matrices (rows as :data:`BFSMC_FLOATS`) and the fuzzy table."""
     return (_sliding_state(f, i, b), dt, g, inv_dt, c_v, c_w, f[14], f[15], table, nn, last,
             inv_step, (f[16], f[17], f[18]), (f[19], f[20], f[21]))
+
+
+@_jit
+def _adaptation(f, i, at):  # type: ignore[no-untyped-def]
+    """The adaptation tuple ``ad`` (rows at .. at + 11 of :data:`ADAPT_FLOATS`, n_held)."""
+    return (f[at], f[at + 1], f[at + 2], f[at + 3], f[at + 4], f[at + 5], f[at + 6],
+            f[at + 7], f[at + 8], f[at + 9], f[at + 10], f[at + 11], i[1])
+
+
+@_jit
+def absmc_args(f, i, b, dt, g, inv_dt, c_v, c_w):  # type: ignore[no-untyped-def]
+    """ABSMC's ``prm`` (rows as :data:`ABSMC_FLOATS`, ints :data:`ADAPTIVE_INTS`)."""
+    return (_sliding_state(f, i, b), dt, g, inv_dt, c_v, c_w, f[14], f[15], f[16], f[17],
+            f[18], _adaptation(f, i, 19))
+
+
+@_jit
+def abfsmc_args(f, i, b, dt, g, inv_dt, c_v, c_w, table, nn, last, inv_step):  # type: ignore[no-untyped-def]
+    """ABFSMC's ``prm`` (rows as :data:`ABFSMC_FLOATS`, ints :data:`ADAPTIVE_INTS`)."""
+    return (_sliding_state(f, i, b), dt, g, inv_dt, c_v, c_w, f[14], f[15], table, nn, last,
+            inv_step, (f[18], f[19], f[20]), (f[21], f[22], f[23]), f[16], f[17],
+            _adaptation(f, i, 24))
 
 
 @_jit
@@ -688,10 +831,11 @@ def control_step(j, t, predict, est, plant, sense, scratch_rows, flag_rows, ekf,
     ``scratch_rows`` (15, n) as :func:`_sense`'s scratch; ``flag_rows`` (4, n) sat, sat_r,
     sat_l, active; ``ekf`` = (F, I, B, has_q, dt) of the filter; ``outer`` the (10, n) matrix
     k1, k2, k3, v_c, w_c, v_c_dot, w_c_dot, x_e, y_e, theta_e; ``ref`` the (7, block, n)
-    reference; ``slices`` = (lo, hi) of the BSMC, BFSMC and PI simulations (contiguous, empty
-    where absent); ``inner`` = (has_prev, F, I, B, scalars) of each. ``bad[i]`` is set to 1
-    where the state is not finite (that simulation stops before its estimator and controllers
-    run) and to 2 where the tracking error passed its bound. Returns the number flagged."""
+    reference; ``slices`` = (lo, hi) of the BSMC, BFSMC, PI, ABSMC and ABFSMC simulations
+    (contiguous, empty where absent); ``inner`` = (has_prev, F, I, B, scalars) of each.
+    ``bad[i]`` is set to 1 where the state is not finite (that simulation stops before its
+    estimator and controllers run) and to 2 where the tracking error passed its bound.
+    Returns the number flagged."""
     sr = scratch_rows
     scratch = (sr[0], sr[1], sr[2], sr[3], sr[4], sr[5], sr[6], sr[7], sr[8], sr[9], sr[10],
                sr[11], sr[12], sr[13], sr[14])
@@ -710,19 +854,27 @@ def control_step(j, t, predict, est, plant, sense, scratch_rows, flag_rows, ekf,
     _backstepping(k1, k2, k3, ref[0, j], ref[1, j], ref[2, j], ref[3, j], ref[4, j], ref[5, j],
                   ref[6, j], xh, yh, thh, v, w, out, active, bad)
     v_c, w_c, v_c_dot, w_c_dot = out[0], out[1], out[2], out[3]
-    (b_lo, b_hi), (f_lo, f_hi), (p_lo, p_hi) = slices
-    ib, jf, kp = inner
+    (b_lo, b_hi), (f_lo, f_hi), (p_lo, p_hi), (ab_lo, ab_hi), (af_lo, af_hi) = slices
+    ib, jf, kp, ia, ja = inner
     prm_b = bsmc_args(ib[1], ib[2], ib[3], *ib[4])
     prm_f = bfsmc_args(jf[1], jf[2], jf[3], *jf[4])
     prm_p = pi_args(kp[1], kp[2], kp[3], *kp[4])
+    prm_ab = absmc_args(ia[1], ia[2], ia[3], *ia[4])
+    prm_af = abfsmc_args(ja[1], ja[2], ja[3], *ja[4])
     _bsmc(ib[0], prm_b, b_lo, b_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
           bad)
     _bfsmc(jf[0], prm_f, f_lo, f_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
            bad)
     _pi(prm_p, p_lo, p_hi, v_c, w_c, v, w, tau_r, tau_l, active, bad)
+    _absmc(ia[0], prm_ab, ab_lo, ab_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
+           bad)
+    _abfsmc(ja[0], prm_af, af_lo, af_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l,
+            active, bad)
     n_bad += _actuate(j, t, plant, act, scratch, flags, ref, rows, bad)
     sat = flags[0]
     _notify(prm_b, b_lo, b_hi, sat)
     _notify(prm_f, f_lo, f_hi, sat)
     _notify(prm_p, p_lo, p_hi, sat)
+    _notify(prm_ab, ab_lo, ab_hi, sat)
+    _notify(prm_af, af_lo, af_hi, sat)
     return n_bad
