@@ -308,7 +308,7 @@ def load(name_or_path: str, overrides: Sequence[str] = (),
     gains_file = raw.get("gains_file", {}).get(tuned_as)
     if gains_file is not None:
         base = _merge(base, {"gains": _load_gains_file(path.parent / gains_file, tuned_as,
-                                                           where)})
+                                                           where, also=controller)})
     data = _merge(base, {k: v for k, v in raw.items() if k != "gains_file"})
     loaded = from_dict(data, where)
     _warn_if_cut(text, where)  # only for a file that loads: a refused one gets one line
@@ -330,9 +330,11 @@ def _warn_if_cut(text: str, where: str) -> None:
             "off? (loaded as it is)"), stacklevel=3)  # the caller of load
 
 
-def _load_gains_file(path: Path, controller: str, where: str) -> dict[str, Any]:
+def _load_gains_file(path: Path, controller: str, where: str, also: str = "") -> dict[str, Any]:
     """The backstepping and ``controller`` gain tables of a tuned-gains TOML (``twmr-mj tune``
-    writes them); the scenario's own ``[gains.*]`` and ``--set`` still override them."""
+    writes them), and the ``also`` table where the file has one (an adaptive loop's law, tuned
+    with its base's gains: ``gains_file.bsmc`` of an absmc run); the scenario's own
+    ``[gains.*]`` and ``--set`` still override them."""
     key = f"gains_file.{controller}"
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -343,7 +345,7 @@ def _load_gains_file(path: Path, controller: str, where: str) -> dict[str, Any]:
     gains = doc.get("gains")
     if not isinstance(gains, dict) or controller not in gains:
         raise ScenarioError(f"{where}: key '{key}': {path} has no [gains.{controller}] table")
-    picked = {k: v for k, v in gains.items() if k in ("backstepping", controller)}
+    picked = {k: v for k, v in gains.items() if k in ("backstepping", controller, also)}
     validate({"gains": picked}, TREE, str(path))
     return picked
 

@@ -157,10 +157,13 @@ def check_gain_sets(sets: Sequence[str], controllers: Sequence[str]) -> None:
         UsageError: naming the ``--set``, the controllers that run and the tables they read.
     """
     from twmr_mj import plugins
+    from twmr_mj.scenario_schema import ADAPTIVE_BASE
 
     tables = {OUTER_GAINS}
     for c in controllers:
         tables.add(c)
+        if c in ADAPTIVE_BASE:  # an adaptive loop reads its base's table too (K0)
+            tables.add(ADAPTIVE_BASE[c])
         if not plugins.is_builtin(c):
             tables.add(c.rpartition(":")[2])
     for item in sets:

@@ -43,7 +43,9 @@ def add_parser(sub: Any) -> None:
     tn.add_argument("scenarios", nargs="+", metavar="SCENARIO",
                     help="names or paths; with several, the cost is summed over them")
     tn.add_argument("--controller", type=_tunable,
-                    help="inner loop to tune: bsmc or bfsmc (default: the first scenario's)")
+                    help="inner loop to tune: bsmc, bfsmc, or the adaptive absmc / abfsmc (their "
+                         "base's gains and the law's gamma, eps) (default: the first "
+                         "scenario's)")
     tn.add_argument("--cost", default="itae", help="itae (default), iae, ise or mse")
     tn.add_argument("--effort-weight", type=float, default=0.0, metavar="W",
                     help="add W x control effort int tau^2 dt to the cost (default 0)")
@@ -68,8 +70,9 @@ def add_parser(sub: Any) -> None:
     tn.set_defaults(func=run)
 
 
-TUNABLE = ("bsmc", "bfsmc")
-"""The inner loops ``tune`` searches the gains of (the sliding-mode ones)."""
+TUNABLE = ("bsmc", "bfsmc", "absmc", "abfsmc")
+"""The inner loops ``tune`` searches the gains of (the sliding-mode ones, fixed and adaptive;
+``twmr_mj.tuning.gains`` states each vector and its bounds)."""
 
 
 def _tunable(value: str) -> str:
@@ -78,7 +81,8 @@ def _tunable(value: str) -> str:
         return value
     raise argparse.ArgumentTypeError(
         f"invalid choice: {value!r}{did_you_mean(value, TUNABLE, CONTROLLER_WORDS)} (choose "
-        "from bsmc, bfsmc: the sliding-mode and the fuzzy sliding-mode inner loop)")
+        "from bsmc, bfsmc: the sliding-mode and the fuzzy sliding-mode inner loop, or absmc, "
+        "abfsmc: the same with adaptive switching gains)")
 
 
 def run(args: argparse.Namespace) -> int:

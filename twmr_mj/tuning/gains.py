@@ -49,6 +49,26 @@ channel and rad/s on the w channel)::
     step (``fuzzy.FuzzySlidingTerm``): with k_u <= 6 and 8 that is k_sdot < 0.11 and 0.083. The
     thesis's 0.11-20 would chatter everywhere.
 
+The adaptive loops (``absmc`` / ``abfsmc``, ``controllers.adaptive``, Plestan et al. 2010)
+search their base loop's vector (K0 = the base's switching gains) followed by the law's own
+four, in the adaptive table ``[gains.absmc]`` / ``[gains.abfsmc]`` (d = 8 + 4 = 12 for absmc,
+11 + 4 = 15 for abfsmc; behind the study's shared outer loop 9 and 12)::
+
+    gain      unit            bounds      why
+    gamma_v   1/m             0.1-200     dK/dt = gamma K0 |s|: at |s| = 0.05 m/s, gamma = 0.1
+                                          moves K by 0.5 % of K0 per second (a fixed gain in a
+                                          30 s run), 200 by 10 K0 per second (the k_max
+                                          ceiling in 0.3 s); 0 (fixed) is the base loop itself
+    gamma_w   1/rad           0.1-200     the same on the w channel
+    eps_v     m/s             0.001-0.3   the band inside which K decays: 1 mm/s is below the
+                                          surface's noise (K then only grows), 0.3 m/s is 10x
+                                          the hand-set BSMC alpha 0.05 (K then only decays
+                                          to its floor)
+    eps_w     rad/s           0.001-0.3   the same on the w channel
+
+k_min_ratio and k_max_ratio (0.25, 4) stay at the scenario's values: they are the projection's
+safety bounds, not performance gains.
+
 Every gain is positive and the ranges span one to three decades, so PSO searches log10 of
 each gain (:meth:`GainVector.to_search`); the bounds are still given in the gains' own units.
 
@@ -111,7 +131,8 @@ class GainSpec:
     """One entry of a gain vector.
 
     Attributes:
-        table: the scenario's gains table (``backstepping``, ``bsmc``, ``bfsmc``).
+        table: the scenario's gains table (``backstepping``, ``bsmc``, ``bfsmc``, ``absmc``,
+            ``abfsmc``).
         name: the key in that table.
         lb, ub: search bounds, in the gain's unit (0 < lb < ub).
         unit: the gain's unit.
@@ -145,7 +166,7 @@ class GainVector:
     """A controller's gain vector: names, units and bounds, and conversions.
 
     Attributes:
-        controller: ``bsmc`` or ``bfsmc``.
+        controller: ``bsmc``, ``bfsmc``, ``absmc`` or ``abfsmc``.
         specs: the entries, in order.
     """
 
@@ -282,11 +303,26 @@ GAIN_VECTORS: dict[str, GainVector] = {
         GainSpec("bfsmc", "k_u_w", 0.4, 8.0, "rad/s^2", "9: 0.4-8"),
     )),
 }
+
+
+def _adaptive_vector(name: str, base: str) -> GainVector:
+    """The base loop's vector followed by the adaptation law's four gains (module docstring)."""
+    law = (
+        GainSpec(name, "gamma_v", 0.1, 200.0, "1/m", "-"),
+        GainSpec(name, "gamma_w", 0.1, 200.0, "1/rad", "-"),
+        GainSpec(name, "eps_v", 1e-3, 0.3, "m/s", "-"),
+        GainSpec(name, "eps_w", 1e-3, 0.3, "rad/s", "-"),
+    )
+    return GainVector(name, (*GAIN_VECTORS[base].specs, *law))
+
+
+GAIN_VECTORS["absmc"] = _adaptive_vector("absmc", "bsmc")
+GAIN_VECTORS["abfsmc"] = _adaptive_vector("abfsmc", "bfsmc")
 """The gain vector of each tunable controller (module docstring for the choices)."""
 
 
 def gain_vector(controller: str) -> GainVector:
-    """The gain vector of ``bsmc`` or ``bfsmc``."""
+    """The gain vector of ``bsmc``, ``bfsmc``, ``absmc`` or ``abfsmc``."""
     try:
         return GAIN_VECTORS[controller]
     except KeyError:

@@ -613,12 +613,20 @@ def write_outputs(result: TuneResult, out: Path, command: str = "") -> list[Path
                f"(cost {c.cost.label}, summed over the scenarios; {budget}).",
                f"Cost {result.best_cost:.6g} vs {result.default_cost:.6g} with the starting "
                "gains.",
-               "A scenario names this file with  gains_file." + c.controller
+               "A scenario names this file with  gains_file." + _file_key(c.controller)
                + ' = "<path relative to the scenario>"']
     save_gains(paths["gains"], result.gains, tuning, comment)
     _write_json_atomic(paths["json"], _json_safe(s))
     convergence_plot(result, paths["png"])
     return [paths["gains"], paths["json"], paths["png"]]
+
+
+def _file_key(controller: str) -> str:
+    """The ``gains_file`` key that applies a tune of ``controller``: an adaptive loop's is its
+    base's (``gains_file.bsmc`` also applies the file's ``[gains.absmc]`` to an absmc run)."""
+    from twmr_mj.scenario_schema import ADAPTIVE_BASE
+
+    return ADAPTIVE_BASE.get(controller, controller)
 
 
 def _json_safe(v: Any) -> Any:
