@@ -65,6 +65,10 @@ def add_parser(sub: Any) -> None:
                          "discretisation sets")
     st.add_argument("--no-pareto", action="store_true",
                     help="leave out the switching-gain sweep (Pareto figures)")
+    st.add_argument("--adaptive", action="store_true",
+                    help="also run the adaptive twins absmc / abfsmc (their law from "
+                         "[gains.absmc] / [gains.abfsmc]; --set changes it) on the same draws "
+                         "and compare each with its fixed-gain base")
     st.add_argument("--no-discretisation", action="store_true",
                     help="leave out the 2 / 1 / 0.5 ms control-period runs")
     add_batch_options_no_duration(st)
@@ -76,6 +80,8 @@ STUDY_SIGN = ("mean diff = mean over the paired draws of BFSMC - BSMC, in the me
               "(report.md lists them); CI its confidence interval; n the valid pairs; below 0: "
               "BFSMC's index is lower")
 """The sign convention of the study's table (the opposite of eq 5.3's improvement)."""
+ADAPTIVE_SIGN = ("rel diff = mean paired (adaptive - fixed) / mean fixed, in %; CI its "
+                 "cluster-bootstrap interval; below 0: the adaptive loop's index is lower")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -122,6 +128,17 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{r.protocol:<8} {r.experiment:<30} {r.metric:<14} {s.mean_diff:>11.4g} "
                       f"{f'[{s.ci[0]:.3g}, {s.ci[1]:.3g}]':>25} {s.n:>4}  {s.verdict}")
         print(STUDY_SIGN)
+        if result.adaptive_rows:
+            print(f"\n{'protocol':<8} {'experiment':<30} {'loop':<15} {'metric':<14} "
+                  f"{'rel diff %':>10} {'CI %':>18} {'n':>4}  verdict")
+            for r in result.adaptive_rows:
+                if r.metric in KEY_METRICS:
+                    s = r.stats
+                    ci = f"[{100 * s.rel_ci[0]:+.1f}, {100 * s.rel_ci[1]:+.1f}]"
+                    print(f"{r.protocol:<8} {r.experiment:<30} {r.pair[0] + '->' + r.pair[1]:<15}"
+                          f" {r.metric:<14} {100 * s.rel_diff:>+10.1f} {ci:>18} {s.n:>4}  "
+                          f"{s.verdict}")
+            print(ADAPTIVE_SIGN)
     print(f"wrote {', '.join(str(p) for p in written)} ({len(result.outcomes)} runs in "
           f"{result.elapsed:.0f} s)", file=sys.stderr)
     record_runs(recorder, result.plan.tasks)
@@ -140,7 +157,7 @@ def _config(args: argparse.Namespace) -> Any:
         n_seeds=args.seeds if args.seeds is not None else quick or 5,
         seed=args.seed, confidence=args.confidence, overrides=tuple(args.set),
         quick=args.quick, outer_from=args.outer_from, pareto=not args.no_pareto,
-        discretisation=not args.no_discretisation)
+        discretisation=not args.no_discretisation, adaptive=args.adaptive)
 
 
 def _retune_for_study(config: Any, pool: Any, out: Path, engine: str) -> Any:

@@ -21,6 +21,13 @@ Protocols (where the outer loop's backstepping gains k1, k2, k3 come from):
   first round's tunes, kept in ``scenarios/tuned/own_outer/``; the scenario's own gains file
   where there is none): the thesis's protocol, reported separately and labelled as such.
 
+Adaptive gains (``adaptive=True``, ``study --adaptive``; issue 17): each of the two loops is
+also run as its adaptive twin (``absmc`` / ``abfsmc``, ``controllers.adaptive``) on the same
+draws, behind the same outer loop, starting from the same (tuned) gains K0, with the law of the
+scenario's ``[gains.absmc]`` / ``[gains.abfsmc]`` (``--set`` changes it); each twin is compared
+with its fixed-gain base as BSMC with BFSMC are (``StudyResult.adaptive_rows``, d = adaptive -
+fixed).
+
 A run *fails* (:func:`failure`) if it stopped early, was saturated for more than half its
 duration, or its steady-state peak error exceeds :data:`SS_MAX_BOUND`. Failed pairs are left
 out of the intervals and counted per controller (see :mod:`twmr_mj.study.stats`).
@@ -46,15 +53,17 @@ from twmr_mj.study.design import Design, DesignError, Draw, make_design
 from twmr_mj.study.stats import Comparison, StatsError, check_confidence, compare_paired
 from twmr_mj.tuning.batch import RunOutcome, RunTask
 
-__all__ = ["CONTROLLERS", "METRICS", "PROTOCOLS", "SS_MAX_BOUND", "DtRow", "ParetoPoint",
-           "Runner", "StudyConfig", "StudyError", "StudyPlan", "StudyResult", "failure",
-           "metric_value", "plan_study", "run_study"]
+__all__ = ["ADAPTIVE_PAIRS", "CONTROLLERS", "METRICS", "PROTOCOLS", "SS_MAX_BOUND", "DtRow",
+           "ParetoPoint", "Runner", "StudyConfig", "StudyError", "StudyPlan", "StudyResult",
+           "failure", "metric_value", "plan_study", "run_study"]
 
 Runner = Callable[[Sequence[RunTask]], list[RunOutcome]]
 """Runs tasks, returns one outcome per task in task order (``batch.run_task``'s outcome)."""
 
 CONTROLLERS = ("bsmc", "bfsmc")
 PROTOCOLS = ("shared", "thesis")
+ADAPTIVE_PAIRS = (("bsmc", "absmc"), ("bfsmc", "abfsmc"))
+"""(fixed, adaptive) of ``adaptive=True``: each adaptive loop against its fixed-gain base."""
 
 SS_MAX_BOUND = 0.05
 """Steady-state error bound [m]: a run whose peak position error over the second half of the
@@ -126,6 +135,8 @@ class StudyConfig:
             (``{"circle": {"bsmc": {"bsmc": {"k_v": 1.0}}}}``). This is where a retune
             (``--retune``, the tuning protocol) hands its gains to the evaluation.
         n_boot: bootstrap resamples per comparison.
+        adaptive: also run absmc / abfsmc on the main draws and compare each with its base
+            (module docstring).
     """
 
     experiments: tuple[str, ...] = ()
@@ -141,6 +152,7 @@ class StudyConfig:
     outer_from: str = "auto"
     gains_override: Mapping[str, Mapping[str, Mapping[str, Mapping[str, float]]]] | None = None
     n_boot: int = 4000
+    adaptive: bool = False
 
     def validate(self) -> StudyConfig:
         """The config with the default experiment list filled in; StudyError otherwise."""
@@ -285,6 +297,12 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                     shared_bases[(name, c)] = base
                 tasks += [RunTask(_with_draw(base, d), None, ("main", protocol, name, c, d.index))
                           for d in draws]
+                if config.adaptive:  # its adaptive twin: the same dict (K0, outer loop, draws)
+                    twin = {**copy.deepcopy(base), "controller": dict(ADAPTIVE_PAIRS)[c]}
+                    scenario.from_dict(twin, f"study {name} ({protocol}, {twin['controller']})")
+                    tasks += [RunTask(_with_draw(twin, d), None,
+                                      ("main", protocol, name, twin["controller"], d.index))
+                              for d in draws]
     nominal = [n for n in config.experiments if n in exps.NOMINAL]
     if not shared_bases and (config.pareto or config.discretisation):
         for name in nominal:
@@ -354,12 +372,16 @@ class Row:
     experiment: str
     metric: str
     stats: Comparison
+    pair: tuple[str, str] = CONTROLLERS
+    """(first, second): d = second - first; ``stats.mean_bsmc`` / ``failures_bsmc`` are the
+    first's, ``mean_bfsmc`` / ``failures_bfsmc`` the second's."""
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON ``comparisons`` entry."""
         s = self.stats
         return {"experiment": self.experiment, "protocol": self.protocol,
-                "metric": self.metric, "mean_diff": s.mean_diff, "ci95": list(s.ci),
+                "metric": self.metric, "pair": list(self.pair), "mean_diff": s.mean_diff,
+                "ci95": list(s.ci),
                 "confidence": s.confidence, "ci_t": list(s.ci_t), "n": s.n,
                 "n_offsets": s.n_offsets, "verdict": s.verdict,
                 "rel_diff": s.rel_diff, "rel_ci": list(s.rel_ci),
@@ -416,6 +438,8 @@ class StudyResult:
     dt_rows: list[DtRow]
     elapsed: float
     runner: str = ""
+    adaptive_rows: list[Row] = field(default_factory=list)
+    """Adaptive against fixed gains (``StudyConfig.adaptive``), pairs of :data:`ADAPTIVE_PAIRS`."""
 
     @property
     def config(self) -> StudyConfig:
@@ -433,7 +457,8 @@ class StudyResult:
                 why = failure(o)
                 if why:
                     key = why.split(" ")[0]
-                    out[tag[3]][key] = out[tag[3]].get(key, 0) + 1
+                    mine = out.setdefault(tag[3], {})
+                    mine[key] = mine.get(key, 0) + 1
         return out
 
     def summary(self) -> dict[str, Any]:
@@ -448,6 +473,8 @@ class StudyResult:
                              "saturation_fraction": SATURATION_FRACTION},
             "outer_sources": self.plan.outer_sources,
             "comparisons": [r.as_dict() for r in self.rows],
+            "adaptive": cfg.adaptive,
+            "adaptive_comparisons": [r.as_dict() for r in self.adaptive_rows],
             "pareto": [p.__dict__ for p in self.pareto],
             "discretisation": [{**d.__dict__, "values": list(d.values),
                                 "periods": list(CONTROL_PERIODS)} for d in self.dt_rows],
@@ -488,6 +515,24 @@ def analyse(plan: StudyPlan, outcomes: Sequence[RunOutcome], elapsed: float = 0.
                                    failed_bfsmc=failed["bfsmc"], confidence=cfg.confidence,
                                    n_boot=cfg.n_boot)
                 rows.append(Row(protocol, name, metric, s))
+    adaptive_rows: list[Row] = []
+    if cfg.adaptive:
+        for protocol in cfg.protocols:
+            for name in cfg.experiments:
+                for fixed, adaptive in ADAPTIVE_PAIRS:
+                    a = [by_tag[("main", protocol, name, fixed, d.index)] for d in draws]
+                    b = [by_tag[("main", protocol, name, adaptive, d.index)] for d in draws]
+                    for metric in metrics:
+                        i = len(adaptive_rows)
+                        rng = np.random.default_rng([cfg.seed, 11, i])
+                        s = compare_paired(
+                            [metric_value(o, metric) for o in a],
+                            [metric_value(o, metric) for o in b], clusters, rng,
+                            failed_bsmc=[bool(failure(o)) for o in a],
+                            failed_bfsmc=[bool(failure(o)) for o in b],
+                            confidence=cfg.confidence, n_boot=cfg.n_boot,
+                            labels=(fixed.upper(), adaptive.upper()))
+                        adaptive_rows.append(Row(protocol, name, metric, s, (fixed, adaptive)))
     pareto: list[ParetoPoint] = []
     ss_key = "ss_iae" if "ss_iae" in metrics else "iae"
     ch_key = "ss_chattering" if "ss_chattering" in metrics else "chattering"
@@ -510,7 +555,8 @@ def analyse(plan: StudyPlan, outcomes: Sequence[RunOutcome], elapsed: float = 0.
             vals = tuple(_mean([metric_value(o, metric) for o in per[h]])
                          for h in CONTROL_PERIODS)
             dt_rows.append(_dt_row(name, c, metric, vals))
-    return StudyResult(plan, list(outcomes), rows, metrics, pareto, dt_rows, elapsed, runner)
+    return StudyResult(plan, list(outcomes), rows, metrics, pareto, dt_rows, elapsed, runner,
+                       adaptive_rows)
 
 
 def _dt_row(name: str, c: str, metric: str, vals: tuple[float, ...]) -> DtRow:

@@ -94,6 +94,46 @@ def _table(rows: Sequence[Row], metrics: Sequence[str]) -> list[str]:
     return out
 
 
+def _adaptive_table(rows: Sequence[Row], metrics: Sequence[str]) -> list[str]:
+    """Adaptive against fixed gains: one line per experiment, loop and metric."""
+    out = ["| experiment | loop (fixed -> adaptive) | metric | fixed mean | adaptive mean | "
+           "mean diff | CI (cluster bootstrap) | rel. diff % | rel. CI % | n | verdict | "
+           "failures fixed / adaptive |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r.metric not in metrics:
+            continue
+        s = r.stats
+        rel_ci = ("-" if not all(math.isfinite(c) for c in s.rel_ci)
+                  else f"[{100 * s.rel_ci[0]:+.1f}, {100 * s.rel_ci[1]:+.1f}]")
+        out.append(f"| {r.experiment} | {r.pair[0]} -> {r.pair[1]} | {r.metric} "
+                   f"[{METRICS[r.metric][0]}] | {_g(s.mean_bsmc)} | {_g(s.mean_bfsmc)} | "
+                   f"{_g(s.mean_diff, 3)} | {_ci(s.ci)} | {_pct(s.rel_diff)} | {rel_ci} | "
+                   f"{s.n} | {_adaptive_verdict(s.verdict)} | "
+                   f"{s.failures_bsmc}/{s.n_draws} / {s.failures_bfsmc}/{s.n_draws} |")
+    return out
+
+
+def _adaptive_verdict(v: str) -> str:
+    return f"**{v}**" if v.endswith(" better") else v
+
+
+def _adaptive_section(result: StudyResult) -> list[str]:
+    if not result.adaptive_rows:
+        return []
+    conf = f"{100 * result.config.confidence:g} %"
+    key = [m for m in KEY_METRICS if m in result.metrics]
+    md = ["## Adaptive against fixed gains (issue 17)", "",
+          "Each inner loop against its adaptive twin (ABSMC, ABFSMC: the switching gains "
+          "adapted by Plestan et al. 2010's law, twmr_mj/controllers/adaptive.py) on the same "
+          "draws, behind the same outer loop, starting from the same gains K0. Mean paired "
+          f"difference adaptive - fixed with its {conf} interval; below 0: the adaptive loop's "
+          "index is lower.", ""]
+    for protocol in result.config.protocols:
+        rows = [r for r in result.adaptive_rows if r.protocol == protocol]
+        md += [f"### {PROTOCOL_LABEL[protocol]}", "", *_adaptive_table(rows, key), ""]
+    return md
+
+
 def _row(result: StudyResult, protocol: str, experiment: str, metric: str) -> Row | None:
     for r in result.rows:
         if (r.protocol, r.experiment, r.metric) == (protocol, experiment, metric):
@@ -394,6 +434,7 @@ def report_text(result: StudyResult, figures: dict[str, str], command: str = "")
                "point down and to the left of the other controller's front is better in both.",
                ""]
         md += [f"![{k}]({figures[k]})" for k in pareto] + [""]
+    md += _adaptive_section(result)
     md += _dt_section(result)
     md += ["## Every comparison", "", *(line for protocol in cfg.protocols for line in (
         f"### {PROTOCOL_LABEL[protocol]}", "",

@@ -132,28 +132,31 @@ def cluster_bootstrap(diff: ArrayLike, clusters: ArrayLike, rng: np.random.Gener
 
 
 def verdict(ci: tuple[float, float], failures_bsmc: int, failures_bfsmc: int,
-            n_draws: int) -> str:
+            n_draws: int, labels: tuple[str, str] = ("BSMC", "BFSMC")) -> str:
     """The row's verdict (module docstring): failures first, then the interval's sign.
 
     A controller that fails in more than half of the ``n_draws`` draws is not ranked:
     "BSMC fails (k/n)", "BFSMC fails (k/n)", or "both fail". Otherwise the interval decides;
     a non-finite interval (fewer than 2 offsets with a valid pair) says "too few pairs".
+    ``labels`` name the first and the second controller (the difference is second - first;
+    e.g. ``("BSMC", "ABSMC")`` for the adaptive loop against its fixed-gain base).
     """
+    first, second = labels
     half = n_draws / 2.0
     fb, ff = failures_bsmc > half, failures_bfsmc > half
     if fb and ff:
         return BOTH_FAIL
     if fb:
-        return FAILS.format(controller="BSMC", k=failures_bsmc, n=n_draws)
+        return FAILS.format(controller=first, k=failures_bsmc, n=n_draws)
     if ff:
-        return FAILS.format(controller="BFSMC", k=failures_bfsmc, n=n_draws)
+        return FAILS.format(controller=second, k=failures_bfsmc, n=n_draws)
     lo, hi = ci
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return TOO_FEW
     if hi < 0.0:
-        return BETTER["bfsmc"]
+        return f"{second} better"
     if lo > 0.0:
-        return BETTER["bsmc"]
+        return f"{first} better"
     return NO_DIFFERENCE
 
 
@@ -204,8 +207,11 @@ class Comparison:
 def compare_paired(bsmc: Sequence[float] | ArrayLike, bfsmc: Sequence[float] | ArrayLike,
                    clusters: Sequence[int] | ArrayLike, rng: np.random.Generator, *,
                    failed_bsmc: ArrayLike | None = None, failed_bfsmc: ArrayLike | None = None,
-                   confidence: float = 0.95, n_boot: int = 4000) -> Comparison:
-    """Compare two controllers on the same draws (module docstring).
+                   confidence: float = 0.95, n_boot: int = 4000,
+                   labels: tuple[str, str] = ("BSMC", "BFSMC")) -> Comparison:
+    """Compare two controllers on the same draws (module docstring). ``bsmc`` is the first
+    controller, ``bfsmc`` the second (d = second - first), whatever they are: ``labels`` name
+    them in the verdict (:func:`verdict`).
 
     Args:
         bsmc, bfsmc: the metric per draw, in the same draw order (index i is the same offset
@@ -257,4 +263,4 @@ def compare_paired(bsmc: Sequence[float] | ArrayLike, bfsmc: Sequence[float] | A
         mean_diff=mean_diff, ci=ci, ci_t=ci_t, n=n, n_offsets=n_off, n_draws=n_draws,
         mean_bsmc=mean_b, mean_bfsmc=mean_f, rel_diff=rel, rel_ci=rel_ci,
         failures_bsmc=k_b, failures_bfsmc=k_f, nonfinite=int((ok_runs & ~finite).sum()),
-        confidence=confidence, verdict=verdict(ci, k_b, k_f, n_draws))
+        confidence=confidence, verdict=verdict(ci, k_b, k_f, n_draws, labels))
