@@ -20,10 +20,13 @@ FRAME_FIELDS = ("t", "x", "y", "theta", "x_r", "y_r", "theta_r", "x_hat", "y_hat
                 "z_x", "z_y", "z_theta", "x_e", "y_e", "theta_e", "e", "tau_r", "tau_l",
                 "volt_r", "volt_l", "s1", "s2", "u1", "u2", "v", "w", "v_c", "w_c",
                 "z", "qw", "qx", "qy", "qz", "phi_r", "phi_l", "p_xx", "p_xy", "p_yy",
-                "p_thth", "new_measurement", "saturated")
+                "p_thth", "new_measurement", "saturated", "k_v", "k_w")
 """The fields of one frame handed to recorders, in order (SI units; pose errors in the robot
 frame, eq 4.4; (z, qw..qz) the chassis body's height and orientation quaternion; p_* entries of
-the EKF covariance; new_measurement 1.0 on a step where a pose measurement arrived)."""
+the EKF covariance; new_measurement 1.0 on a step where a pose measurement arrived; k_v, k_w
+the switching gain of each channel used this step: BSMC's k_v, k_w [m/s^2, rad/s^2], BFSMC's
+output gains k_u_v, k_u_w, the adaptive loops' K_n (``controllers.adaptive``: they change every
+step), NaN for an inner loop without one (PI, plug-ins))."""
 FRAME_INDEX = {name: i for i, name in enumerate(FRAME_FIELDS)}
 
 

@@ -292,6 +292,22 @@ def _seven(own: Command) -> Command:
     return command
 
 
+def switching_gains(sc: Scenario, inner: Any) -> Callable[[], tuple[float, float]]:
+    """The frame's ``k_v``, ``k_w`` (``frames.FRAME_FIELDS``): a function giving the switching
+    gain of each channel in use, read after the step's torque. The adaptive loops publish K_n
+    there (their ``adaptation``), BSMC's gains are read live (a gain-scheduling agent changes
+    them, ``twmr_mj.envs``), BFSMC's are the scenario's output gains k_u_v, k_u_w; NaN for a
+    loop without switching gains."""
+    ad = getattr(inner, "adaptation", None)
+    if ad is not None:
+        return lambda: (ad.k_v, ad.k_w)
+    if sc.controller == "bsmc":
+        return lambda: (inner.k_v, inner.k_w)
+    fixed = ((float(sc.gains["bfsmc"]["k_u_v"]), float(sc.gains["bfsmc"]["k_u_w"]))
+             if sc.controller == "bfsmc" else (math.nan, math.nan))
+    return lambda: fixed
+
+
 class _Surfaceless:
     """An inner loop without sliding surfaces seen through the frame fields (they read 0)."""
 
@@ -472,6 +488,7 @@ def stepper(p: Pipeline, pause_every: int = 0) -> Generator[int, None, _Stop]:
     single_sink = len(sinks) == 1 and strides[0] == frame_stride
     write_one = sinks[0].write if sinks else _no_sink
     surfaces: Any = p.inner  # s1 s2 u1 u2: every inner loop has them (make_controllers)
+    gains_now = switching_gains(sc, p.inner)  # the frame's k_v, k_w
     # The reference in blocks: one vectorised evaluation per REF_BLOCK steps (t = k dt exactly)
     reference_rows = p.reference_rows
     block_start = 0
@@ -571,7 +588,8 @@ def stepper(p: Pipeline, pause_every: int = 0) -> Generator[int, None, _Stop]:
                          surfaces.u2,
                          v, w, v_c, w_c, q[qp_root + 2], q[qp_root + 3], q[qp_root + 4],
                          q[qp_root + 5], q[qp_root + 6], q[wheel_r], q[wheel_l],
-                         *covariance_terms(), 1.0 if have_z else 0.0, 1.0 if sat else 0.0)
+                         *covariance_terms(), 1.0 if have_z else 0.0, 1.0 if sat else 0.0,
+                         *gains_now())
                 if single_sink:
                     write_one(frame)
                 else:

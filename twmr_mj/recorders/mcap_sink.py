@@ -212,7 +212,7 @@ class McapRecorder:
         if (n + 1) * _ROW.size > len(self._buf):
             self._buf = self._buf + bytes(len(self._buf))  # twice the rows (a new object: an
             # array viewing the old one may still be alive)
-        _pack(self._buf, n * _ROW.size, *frame)  # the floats to bytes now: no 42 objects kept
+        _pack(self._buf, n * _ROW.size, *frame)  # the floats to bytes now: no 44 objects kept
         self._n = n = n + 1
         if n >= self._check_at:  # the clocks every CHECK_EVERY frames, not each one
             if frame[0] >= self._next_flush or time.perf_counter() - self._wall > FLUSH_WALL:

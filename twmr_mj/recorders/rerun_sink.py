@@ -23,7 +23,8 @@ What one run logs (timeline ``sim_time``, a duration: the simulation time):
   (one segment per frame, drawn as trails by the 3D view's time range), the noisy measurement,
   the EKF 3-sigma covariance ellipse (a unit circle scaled and turned by its transform), the
   reference pose marker; time series of x_e y_e theta_e, e, wheel torques and voltages,
-  s_1 s_2, the fuzzy/switching outputs u_1 u_2, v w and their commands;
+  s_1 s_2, the fuzzy/switching outputs u_1 u_2, the switching gains K_v K_w (``plots/gains``:
+  the adaptive loops' K(t), constant for the fixed-gain ones), v w and their commands;
 - at the end: the metrics (static, ``metrics``).
 
 Cost: the loop hands frames at ``DISPLAY_RATE`` (50 Hz); they are kept as rows and sent every
@@ -99,13 +100,15 @@ SERIES: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[tuple[int, int, 
     "voltage": (("volt_r", "volt_l"), ("V_R [V]", "V_L [V]"), ((230, 80, 60), (60, 160, 230))),
     "sliding": (("s1", "s2"), ("s_1", "s_2"), ((200, 90, 200), (90, 200, 190))),
     "fuzzy": (("u1", "u2"), ("u_1", "u_2"), ((200, 90, 200), (90, 200, 190))),
+    "gains": (("k_v", "k_w"), ("K_v", "K_w"), ((200, 90, 200), (90, 200, 190))),
     "speed": (("v", "v_c", "w", "w_c"), ("v [m/s]", "v_c [m/s]", "w [rad/s]", "w_c [rad/s]"),
               ((230, 80, 60), (250, 170, 150), (60, 160, 230), (160, 210, 250))),
 }
 SERIES_TITLES = {"pose_error": "pose errors (robot frame, eq 4.4)",
                  "tracking_error": "tracking error e", "torque": "wheel torques",
                  "voltage": "motor voltages", "sliding": "sliding surfaces",
-                 "fuzzy": "fuzzy / switching outputs", "speed": "speeds and commands"}
+                 "fuzzy": "fuzzy / switching outputs", "speed": "speeds and commands",
+                 "gains": "switching gains K (adaptive: K(t))"}
 RUN_COLOURS = ((230, 120, 40), (60, 170, 230), (140, 200, 80), (200, 90, 200))
 
 TRUE_COLOUR = (40, 200, 120)
@@ -404,7 +407,8 @@ def default_blueprint(runs: Sequence[str] = ("",),
                          row_shares=[4, 1]),
             rrb.Vertical(series(p, "pose_error"), series(p, "tracking_error"),
                          rrb.Tabs(series(p, "torque"), series(p, "voltage"), series(p, "speed")),
-                         rrb.Tabs(series(p, "sliding"), series(p, "fuzzy"))),
+                         rrb.Tabs(series(p, "sliding"), series(p, "fuzzy"),
+                                  series(p, "gains"))),
             column_shares=[3, 2])
     else:
         def overlay(key: str) -> rrb.TimeSeriesView:
@@ -418,7 +422,7 @@ def default_blueprint(runs: Sequence[str] = ("",),
             rrb.Horizontal(
                 rrb.Vertical(overlay("tracking_error"), overlay("pose_error")),
                 rrb.Tabs(overlay("torque"), overlay("voltage"), overlay("sliding"),
-                         overlay("fuzzy"), overlay("speed")),
+                         overlay("fuzzy"), overlay("gains"), overlay("speed")),
                 rrb.Tabs(rrb.TextDocumentView(origin="compare", name="comparison"),
                          *(rrb.TextDocumentView(origin=entity(p, "metrics"),
                                                 name=f"{p} metrics") for p in runs))),

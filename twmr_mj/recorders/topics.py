@@ -8,7 +8,8 @@ Channels of one run (``prefix`` "" for a single run, the controller in ``compare
     /estimate/pose     foxglove.PoseInFrame     EKF estimate (x_hat, y_hat, theta_hat), every frame
     /measurement/pose  foxglove.PoseInFrame     noisy pose measurement, when one arrived
     /frame             twmr_mj.Frame            every field of ``loop.FRAME_FIELDS`` (the scalar
-                                                series: errors, torques, voltages, s1 s2, ...)
+                                                series: errors, torques, voltages, s1 s2,
+                                                the switching gains k_v k_w, ...)
     /scene             foxglove.SceneUpdate     once at t = 0: the robot's MJCF geoms
                                                 (frame-locked to ``chassis``), the reference path
 
@@ -16,7 +17,7 @@ Foxglove has no well-known schema for a bundle of named scalars, so ``twmr_mj.Fr
 own protobuf message (its FileDescriptorSet goes with the channel, as MCAP and the Foxglove
 WebSocket protocol ask); Foxglove plots its fields by name (``/frame.x_e``) and rerun's protobuf
 decoder reads it by reflection. Its field numbers start at 16 so every tag takes two bytes: a
-frame is then 42 fixed 10-byte fields, encoded for a whole batch with one numpy operation.
+frame is then 44 fixed 10-byte fields, encoded for a whole batch with one numpy operation.
 
 Times: a message's log time and its ``timestamp`` are the simulation time in nanoseconds from
 the start of the run (Foxglove shows 1970-01-01 plus the run time).
