@@ -2,6 +2,12 @@
 in the same run (ratios; interleaved repeats, best kept).
 
     python tools/bench_env.py [--scenario spiral] [--duration 10] [--repeats 3]
+    python tools/bench_env.py --vector 4 16 64 [--duration 5]
+
+With ``--vector N ...`` instead: the native vector environment (``twmr_mj.envs.vector``,
+N robots on one mujoco.batch.Batch, gains mode, BSMC, action every 10 ms, zero action) against
+N single environments stepped one after the other on the same seeds, in CPU time
+(``time.process_time``) in the same run: env steps per CPU second and their ratio.
 
 Rows: ``loop.run`` (the closed loop, BFSMC + EKF); the env in residual mode with a zero action
 at action_dt = 10 ms and 1 ms (the agent every control step), with a linear policy's numpy
@@ -20,6 +26,62 @@ import numpy as np
 import twmr_mj.envs
 from twmr_mj import loop, scenario
 from twmr_mj.envs.tracking import TrackingEnv
+from twmr_mj.envs.vector import TrackingVectorEnv
+
+
+def _runners(singles: list[TrackingEnv], vec: TrackingVectorEnv
+             ) -> tuple[Callable[[], int], Callable[[], int]]:
+    """One episode of each single env in turn, and one of the vector env: env steps."""
+    n = vec.num_envs
+    a1, an = np.zeros(5), np.zeros((n, 5))
+
+    def run_singles() -> int:
+        steps = 0
+        for i, e in enumerate(singles):
+            e.reset(seed=i)
+            while True:
+                _, _, t, tr, _ = e.step(a1)
+                steps += 1
+                if t or tr:
+                    break
+        return steps
+
+    def run_vector() -> int:
+        vec.reset(seed=0)
+        steps = 0
+        done = np.zeros(n, dtype=bool)
+        while not done.all():
+            _, _, t, tr, _ = vec.step(an)
+            steps += int((~done).sum())
+            done |= t | tr
+        return steps
+
+    return run_singles, run_vector
+
+
+def vector_rows(name: str, duration: float, sizes: list[int], repeats: int) -> None:
+    """N single environments against the native vector form, CPU time, best of repeats."""
+    kw = {"action": "gains", "controller": "bsmc", "duration": duration, "action_dt": 0.01}
+    print(f"{name}, gains mode, bsmc, {duration:g} s episodes, agent every 10 ms; CPU time")
+    print(f"{'N':>5s} {'N single envs [steps/s]':>24s} {'vector env [steps/s]':>21s} "
+          f"{'ratio':>6s}")
+    for n in sizes:
+        singles = [TrackingEnv(name, **kw) for _ in range(n)]
+        vec = TrackingVectorEnv(n, name, **kw)
+        run_singles, run_vector = _runners(singles, vec)
+        an = np.zeros((n, 5))
+        best = {"s": float("inf"), "v": float("inf")}
+        counts = {}
+        vec.reset(seed=0)  # compile / warm up outside the timing
+        vec.step(an)
+        for _ in range(repeats):
+            for key, fn in (("s", run_singles), ("v", run_vector)):
+                t0 = time.process_time()
+                counts[key] = fn()
+                best[key] = min(best[key], time.process_time() - t0)
+        assert counts["s"] == counts["v"], counts
+        rs, rv = counts["s"] / best["s"], counts["v"] / best["v"]
+        print(f"{n:>5d} {rs:>24.0f} {rv:>21.0f} {rv / rs:>6.2f}")
 
 
 def _episode(env: gym.Env, policy: Callable[[np.ndarray], np.ndarray]) -> int:
@@ -38,7 +100,12 @@ def main() -> None:
     ap.add_argument("--scenario", default="spiral")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--vector", type=int, nargs="+", metavar="N",
+                    help="the native vector env of N robots against N single envs")
     args = ap.parse_args()
+    if args.vector:
+        vector_rows(args.scenario, args.duration, args.vector, args.repeats)
+        return
     sets = [f"duration={args.duration}", "limits.max_error=0.5"]
     sc = scenario.load(args.scenario, sets)
     n_ctrl = round(sc.duration / sc.control_dt)

@@ -8,6 +8,9 @@ Importing this package registers ``twmr_mj/Tracking-v0`` (entry point
     env = gym.make("twmr_mj/Tracking-v0", scenario="spiral", action="residual")
     # or, without the import: gym.make("twmr_mj.envs:twmr_mj/Tracking-v0", ...)
     vec = gym.make_vec("twmr_mj/Tracking-v0", num_envs=4, vectorization_mode="sync")
+    # native: N robots on one mujoco.batch.Batch (gains mode, bsmc; twmr_mj.envs.vector)
+    from twmr_mj.envs.vector import TrackingVectorEnv
+    vec = TrackingVectorEnv(16, "spiral", action="gains", controller="bsmc")
 
 Every keyword of :class:`~twmr_mj.envs.tracking.TrackingEnv` passes through ``make``.
 """
