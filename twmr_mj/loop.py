@@ -301,7 +301,7 @@ def switching_gains(sc: Scenario, inner: Any) -> Callable[[], tuple[float, float
     ad = getattr(inner, "adaptation", None)
     if ad is not None:
         return lambda: (ad.k_v, ad.k_w)
-    if sc.controller == "bsmc":
+    if sc.controller == "bsmc" and hasattr(inner, "k_v"):  # (an agent's wrapper has none)
         return lambda: (inner.k_v, inner.k_w)
     fixed = ((float(sc.gains["bfsmc"]["k_u_v"]), float(sc.gains["bfsmc"]["k_u_w"]))
              if sc.controller == "bfsmc" else (math.nan, math.nan))
