@@ -212,10 +212,9 @@ class TrackingVectorEnv(VectorEnv):  # type: ignore[type-arg]
 
     # ---- the step loop -----------------------------------------------------------------------
     def _sense_args(self, j: int) -> tuple[Any, ...]:
-        s = self._streams
-        return (s.has_encoder_noise, s.enc[0], s.enc[1], 0.5 * self.single._R,
-                self.single._R / (2.0 * self.single._L), s.any_arrived[j], s.arrived,
-                *s.noise)
+        """``kernels._sense``'s ``sense`` tuple at row j (its constant part made per block)."""
+        head, tail = self._sense_parts
+        return (*head, self._streams.any_arrived[j], *tail)
 
     def _block(self) -> int:
         """Row j of the step k in its block, refilling the block's noise and reference."""
@@ -223,7 +222,11 @@ class TrackingVectorEnv(VectorEnv):  # type: ignore[type-arg]
         j = k % BLOCK
         if j == 0:
             active = self._flags[3]
-            self._streams.fill(k, min(BLOCK, self._k_end - k), active)
+            s = self._streams
+            s.fill(k, min(BLOCK, self._k_end - k), active)
+            R, L = self.single._R, self.single._L
+            self._sense_parts = ((s.has_encoder_noise, s.enc[0], s.enc[1], 0.5 * R,
+                                  R / (2.0 * L)), (s.arrived, *s.noise))
             kk = min(k + BLOCK, self._k_end)
             smp = self._ch.refs[0].sample_array(np.arange(k, kk) * self._ch.dt)
             self._ref_buf[:, :kk - k, :] = smp.T[:, :, None]
@@ -293,16 +296,10 @@ class TrackingVectorEnv(VectorEnv):  # type: ignore[type-arg]
         if self._first:  # the s_dot filter runs from the second step (engine._Chunk.run)
             self._inner._has_prev = True
             self._inner_args = engine._inner_args(self._inners, first=False)
-        r, left = self._rows[0][j], self._rows[1][j]  # the rows of robots that did not run
-        e = self._e  # this step are stale: masked out by ``running``
+        e = self._e  # (the rows of robots that did not run this step are stale: skipped)
         math_map(math.hypot, e, self._rows[6][j], self._rows[7][j])
-        np.add(self._sum_e, e, out=self._sum_e, where=running)
-        np.add(self._sum_tau2, r * r + left * left, out=self._sum_tau2, where=running)
-        if not self._first:
-            np.add(self._tv, np.abs(r - self._prev_r) + np.abs(left - self._prev_l),
-                   out=self._tv, where=running)
-        np.copyto(self._prev_r, r, where=running)
-        np.copyto(self._prev_l, left, where=running)
+        kernels.running_sums(j, running, self._first, e, self._rows[0], self._rows[1],
+                             self._sum_e, self._sum_tau2, self._tv, self._prev_r, self._prev_l)
         self._first = False
         if n_bad:
             for i in np.flatnonzero(self._bad == 2).tolist():

@@ -941,3 +941,23 @@ def control_torque(j, t, plant, scratch_rows, flag_rows, outer, ref, slices, inn
     _notify(prm_ab, ab_lo, ab_hi, sat)
     _notify(prm_af, af_lo, af_hi, sat)
     return n_bad
+
+
+@_jit
+def running_sums(j, running, first, e, rows_tau_r, rows_tau_l, sum_e, sum_tau2, tv, prev_r,
+                 prev_l):  # type: ignore[no-untyped-def]
+    """``metrics.MetricsAccumulator.update``'s running IAE, effort and torque total variation
+    sums (``.running``) for the simulations that ran row j, in its order: sum_e += e,
+    sum_tau2 += tau_R^2 + tau_L^2, tv += |tau_R - prev_R| + |tau_L - prev_L| (not on the
+    first step); ``e`` the position error of that row (``math.hypot``, computed outside)."""
+    for i in range(e.shape[0]):
+        if not running[i]:
+            continue
+        r = rows_tau_r[j, i]
+        left = rows_tau_l[j, i]
+        sum_e[i] = sum_e[i] + e[i]
+        sum_tau2[i] = sum_tau2[i] + (r * r + left * left)
+        if not first:
+            tv[i] = tv[i] + (abs(r - prev_r[i]) + abs(left - prev_l[i]))
+        prev_r[i] = r
+        prev_l[i] = left
