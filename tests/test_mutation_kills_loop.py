@@ -130,3 +130,73 @@ def test_a_results_summary_names_its_controller() -> None:
     assert (s["scenario"], s["controller"], s["estimator"]) == ("circle", "pi", "ekf")
     assert s["duration"] == 0.01 and s["completed"] is True
     assert math.isfinite(s["metrics"]["itae"])
+
+
+# ---- a second sample (seed 14), drawn after the tests above: its survivors -------------------
+
+
+def test_the_analytic_plant_steps_by_its_substeps() -> None:
+    """``_physics_step`` 11: the analytic plant's partial without its step function."""
+    sc = scenario.load("circle", ["timing.physics_dt=0.0005", "duration=0.01"])
+    p = loop.build(sc, physics="analytic")
+    p.plant.ctrl[:] = 6.0  # both motors driven: the robot moves off
+    before = p.plant.pose()
+    p.physics_step()
+    assert p.plant.pose() != before
+
+
+def test_a_plug_in_outer_loop_reports_no_robot_frame_errors() -> None:
+    """``_seven`` 3: the padded x_e (recorded in the frames) 1 instead of 0."""
+    cmd = loop._seven(lambda *args: (1.0, 2.0, 3.0, 4.0, 9.0))
+    assert cmd(*range(12)) == (1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0)
+
+
+class WithSurfaces:
+    """A plug-in inner loop with its own sliding surfaces (s1, s2, u1, u2)."""
+
+    s1 = s2 = u1 = u2 = 0.5
+
+    def __init__(self, dt: float, model: object = None) -> None:
+        self.dt = dt
+
+    def torque(self, *args: float) -> tuple[float, float]:
+        return 0.0, 0.0
+
+    def notify_saturation(self, saturated: bool) -> None:
+        pass
+
+
+def test_a_plug_ins_own_surfaces_are_seen() -> None:
+    """``make_controllers`` 149: a plug-in with s1..u2 wrapped as surfaceless anyway."""
+    sc = scenario.load("circle", [f"controller={__name__}:WithSurfaces"])
+    _, inner = loop.make_controllers(sc, RobotParams())
+    assert isinstance(inner, WithSurfaces)
+
+
+@pytest.mark.parametrize(("name", "cls"), [("absmc", "ABSMC"), ("abfsmc", "ABFSMC")])
+def test_both_adaptive_loops_are_built_as_such(name: str, cls: str) -> None:
+    """``make_controllers`` 87: abfsmc misspelled falls through to the plug-in branch."""
+    _, inner = loop.make_controllers(scenario.load("circle", [f"controller={name}"]),
+                                     RobotParams())
+    assert type(inner).__name__ == cls
+
+
+def test_a_state_non_finite_at_the_first_step_reports_the_start_pose() -> None:
+    """``stepper`` 56: no last good state before the first step (its pose is the start)."""
+    sc = scenario.load("circle", ["duration=0.1", "faults.nan_at=0.0004"])
+    r = loop.run(sc, raise_on_stop=False)
+    assert r.status == "stopped" and r.t_stop == 0.0 and "non-finite" in r.stop_reason
+    x0, y0, th0 = sc.make_reference().initial_pose()
+    dx, dy, dth = sc.initial_offset
+    assert r.last_good == pytest.approx((x0 + dx, y0 + dy, th0 + dth), abs=1e-9)
+
+
+def test_outliers_point_every_way() -> None:
+    """``MeasurementStream._refill`` 50: outlier angles in [0, 2/pi) instead of [0, 2 pi)."""
+    on = ["faults.outlier_probability=0.5", "faults.outlier_size=1.0", "seed=2",
+          "sensors.pose_noise_std=[0, 0, 0]"]
+    s = loop.MeasurementStream(scenario.load("circle", on), 10)
+    rows = [r for r in (s.next() for _ in range(400)) if r is not None and r[3]]
+    ang = np.arctan2([r[1] for r in rows], [r[0] for r in rows])
+    counts = np.histogram(ang, bins=4, range=(-math.pi, math.pi))[0]
+    assert len(rows) > 150 and counts.min() > 0.15 * len(rows)  # every quadrant
