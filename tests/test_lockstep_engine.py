@@ -187,7 +187,7 @@ def test_adaptive_loops_in_a_mixed_batch_equal_scalar() -> None:
     laws (one saturating the left wheel, so growth is held): bit for bit loop.run, counts
     included; the adaptation moved the gains (the law is exercised, not a fixed gain)."""
     scs = []
-    for name in scenario.list_scenarios():
+    for name in _batchable():
         for c in ("absmc", "abfsmc", "bsmc"):
             scs.append(scenario.load(name, [f"controller={c}", "duration=1.0"]))
     for i, law in enumerate(ADAPTIVE_LAWS):
