@@ -116,3 +116,11 @@ def test_an_empty_file_loads_the_defaults_without_a_warning(tmp_path: Path) -> N
         warnings.simplefilter("error")
         sc = scenario.load(str(p))
     assert sc.duration == DEFAULTS["duration"]
+
+
+def test_a_dict_without_a_scene_is_on_the_plain_floor() -> None:
+    """``from_dict`` 310 (CI's sample, after issue 16): the scene's default lost, so a dict
+    written before there were scenes (no "scene" key) got the scene "None"."""
+    d = scenario.load("circle").as_dict()
+    d.pop("scene")
+    assert scenario.from_dict(d).scene == "plain"
