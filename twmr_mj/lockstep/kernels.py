@@ -836,48 +836,10 @@ def control_step(j, t, predict, est, plant, sense, scratch_rows, flag_rows, ekf,
     ``bad[i]`` is set to 1 where the state is not finite (that simulation stops before its
     estimator and controllers run) and to 2 where the tracking error passed its bound.
     Returns the number flagged."""
-    sr = scratch_rows
-    scratch = (sr[0], sr[1], sr[2], sr[3], sr[4], sr[5], sr[6], sr[7], sr[8], sr[9], sr[10],
-               sr[11], sr[12], sr[13], sr[14])
-    flags = (flag_rows[0], flag_rows[1], flag_rows[2], flag_rows[3])
-    active = flags[3]
-    v, w, xh, yh, thh, tau_r, tau_l = sr[4], sr[5], sr[9], sr[10], sr[11], sr[12], sr[13]
-    ekf_p, ekf_u = ekf_args(ekf[0], ekf[1], ekf[2], ekf[3], ekf[4])
-    n_bad = _sense(j, plant, sense, scratch, active, bad)
-    if predict:
-        _ekf_predict(ekf_p, v, w, active, bad)
-    if sense[5]:
-        _ekf_update(ekf_u, sr[6], sr[7], sr[8], sense[6][j], active, bad, ekf[2][2])
-    _estimate(est, plant, scratch, ekf_p[0], active, bad)
-    k1, k2, k3 = outer[0], outer[1], outer[2]
-    out = (outer[3], outer[4], outer[5], outer[6], outer[7], outer[8], outer[9])
-    _backstepping(k1, k2, k3, ref[0, j], ref[1, j], ref[2, j], ref[3, j], ref[4, j], ref[5, j],
-                  ref[6, j], xh, yh, thh, v, w, out, active, bad)
-    v_c, w_c, v_c_dot, w_c_dot = out[0], out[1], out[2], out[3]
-    (b_lo, b_hi), (f_lo, f_hi), (p_lo, p_hi), (ab_lo, ab_hi), (af_lo, af_hi) = slices
-    ib, jf, kp, ia, ja = inner
-    prm_b = bsmc_args(ib[1], ib[2], ib[3], *ib[4])
-    prm_f = bfsmc_args(jf[1], jf[2], jf[3], *jf[4])
-    prm_p = pi_args(kp[1], kp[2], kp[3], *kp[4])
-    prm_ab = absmc_args(ia[1], ia[2], ia[3], *ia[4])
-    prm_af = abfsmc_args(ja[1], ja[2], ja[3], *ja[4])
-    _bsmc(ib[0], prm_b, b_lo, b_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
-          bad)
-    _bfsmc(jf[0], prm_f, f_lo, f_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
-           bad)
-    _pi(prm_p, p_lo, p_hi, v_c, w_c, v, w, tau_r, tau_l, active, bad)
-    _absmc(ia[0], prm_ab, ab_lo, ab_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l, active,
-           bad)
-    _abfsmc(ja[0], prm_af, af_lo, af_hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_l,
-            active, bad)
-    n_bad += _actuate(j, t, plant, act, scratch, flags, ref, rows, bad)
-    sat = flags[0]
-    _notify(prm_b, b_lo, b_hi, sat)
-    _notify(prm_f, f_lo, f_hi, sat)
-    _notify(prm_p, p_lo, p_hi, sat)
-    _notify(prm_ab, ab_lo, ab_hi, sat)
-    _notify(prm_af, af_lo, af_hi, sat)
-    return n_bad
+    n_bad = control_command(j, t, predict, est, plant, sense, scratch_rows, flag_rows, ekf,
+                            outer, ref, bad)
+    return n_bad + control_torque(j, t, plant, scratch_rows, flag_rows, outer, ref, slices,
+                                  inner, act, rows, bad)
 
 
 # ---- the step in two halves (twmr_mj.envs.vector: an agent acts between them) ---------------
