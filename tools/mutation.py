@@ -66,6 +66,7 @@ TARGETS: dict[str, tuple[str, ...]] = {
     "twmr_mj/references.py": (),
     "twmr_mj/controllers/backstepping.py": (),
     "twmr_mj/controllers/sliding.py": (),
+    "twmr_mj/controllers/adaptive.py": (),
     "twmr_mj/controllers/fuzzy.py": (),
     "twmr_mj/estimator.py": (),
     "twmr_mj/metrics.py": (),
