@@ -68,30 +68,25 @@ def test_coulomb_friction_on_wheels_at_rest_does_nothing(kind: str) -> None:
     assert not plant.data.qvel.any()
 
 
-def _fields(m: mujoco.MjModel) -> tuple[int, int, list[float], list[float], list[str]]:
-    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i) or "" for i in range(m.ngeom)]
-    return m.nbody, m.ngeom, m.body_mass.tolist(), m.geom_size.ravel().tolist(), names
+def test_compiled_model_is_compiled_for_its_arguments_and_shared() -> None:
+    """Each argument reaches the shared, cached model (checked against the arguments
+    themselves: the mass added, the arena's walls, the payload body), and every call with
+    the same arguments returns the same object. (Not against a fresh ``build_spec`` compile:
+    under mutmut the cache was filled by the unmutated code, so that comparison would fail
+    for any change to the spec, whether a test could see it or not.)"""
+    from twmr_mj.ground import Ground, Payload
+    from twmr_mj.plant import MODEL_DIR, SCENE_XML, compiled_model
 
-
-def test_compiled_model_is_the_spec_compiled_for_its_arguments_and_shared() -> None:
-    """The shared, cached model is what a fresh compile of ``build_spec`` with the same
-    params, scene and ground gives (each argument reaches it), and the same object on every
-    call."""
-    from twmr_mj.ground import Ground, Payload, Ramp
-    from twmr_mj.plant import MODEL_DIR, SCENE_XML, build_spec, compiled_model
-
-    heavy = P.with_(m=P.m + 1.5)
-    arena = MODEL_DIR / "arena.xml"
-    ground = Ground(ramp=Ramp(x=1.0), payload=Payload(mass=0.7))
-    cases = [((P,), (P, SCENE_XML, None)), ((heavy,), (heavy, SCENE_XML, None)),
-             ((P, arena), (P, arena, None)), ((P, SCENE_XML, ground), (P, SCENE_XML, ground))]
-    seen = []
-    for args, (p, scene, g) in cases:
-        got = _fields(compiled_model(*args))
-        assert got == _fields(build_spec(p, scene, ground=g).compile())
-        assert compiled_model(*args) is compiled_model(*args)
-        seen.append(got)
-    assert len({repr(s) for s in seen}) == len(cases)  # four different models
+    base = compiled_model(P)
+    assert compiled_model(P) is base and compiled_model(P, SCENE_XML, None) is base
+    heavy = compiled_model(P.with_(m=P.m + 1.5))
+    assert sum(heavy.body_mass) == pytest.approx(sum(base.body_mass) + 1.5, rel=1e-12)
+    arena = compiled_model(P, MODEL_DIR / "arena.xml")
+    assert arena.ngeom > base.ngeom  # the arena's walls
+    loaded = compiled_model(P, SCENE_XML, Ground(payload=Payload(mass=0.7)))
+    body = mujoco.mj_name2id(loaded, mujoco.mjtObj.mjOBJ_BODY, "ground_payload")
+    assert body >= 0 and loaded.body_mass[body] == 0.7
+    assert mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, "ground_payload") == -1
 
 
 def test_build_spec_drops_the_scenes_textures_unless_asked() -> None:
