@@ -232,3 +232,27 @@ def test_gains_file_errors_word_for_word(tmp_path: Path) -> None:
     assert _error(str(s)) == f"{key}: cannot read {g}: {toml_error.value}"
     g.write_text("[gains.bfsmc]\nk_u_v = 1.0\n", encoding="utf-8")
     assert _error(str(s)) == f"{key}: {g} has no [gains.bsmc] table"
+
+
+def test_a_scenarios_ground_reaches_the_mujoco_model() -> None:
+    """ground_worn_wheel.toml (right wheel 2 % worn) and ground_payload.toml (3 kg): the
+    plant's model has the worn radius R (1 - 0.02) on the right only, and the payload body
+    of 3 kg; ``Plant.ground`` is the scenario's. (plant.py's build_spec, build_model and
+    Plant pass the ground and the robot's parameters on.)"""
+    import mujoco
+
+    from twmr_mj.plant import Plant, build_model, build_spec
+
+    sc = scenario.load("ground_worn_wheel")
+    p = sc.plant_params()
+    plant = Plant(p, ground=sc.ground)
+    assert plant.ground == sc.ground
+    fresh = build_spec(p, ground=sc.ground).compile()  # not the cached compile
+    for model in (plant.model, build_model(p, ground=sc.ground), fresh):
+        assert model.geom("wheel_right").size[0] == pytest.approx(p.R * 0.98, rel=1e-15)
+        assert model.geom("wheel_left").size[0] == p.R
+    sc = scenario.load("ground_payload")
+    plant = Plant(sc.plant_params(), ground=sc.ground)
+    body = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, "ground_payload")
+    assert body >= 0 and plant.model.body_mass[body] == 3.0
+    assert Plant(sc.plant_params()).ground is None
