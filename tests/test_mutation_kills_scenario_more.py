@@ -256,3 +256,17 @@ def test_a_scenarios_ground_reaches_the_mujoco_model() -> None:
     body = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, "ground_payload")
     assert body >= 0 and plant.model.body_mass[body] == 3.0
     assert Plant(sc.plant_params()).ground is None
+
+
+def test_a_ramp_beyond_the_arenas_walls_is_refused_word_for_word() -> None:
+    """The arena's floor inside its walls is -4 <= x <= 34, -4 <= y <= 10 m
+    (models/twmr/arena.xml); a ramp centred at x = 40 m has its first corner at
+    40 - (0.5 + 2 * 0.05 / tan 5 deg) / 2 m, y = -0.5 m. The plain scene's floor is
+    infinite: the same ramp is allowed there."""
+    import math
+
+    half = (0.5 + 2 * 0.05 / math.tan(math.radians(5.0))) / 2
+    assert _error("circle", ["scene=arena", "ground.ramp.x=40"]) == (
+        f"{CIRCLE}: key 'ground.ramp': its corner ({40 - half:.6g}, -0.5) m lies outside the "
+        "floor -4 <= x <= 34, -4 <= y <= 10 m; expected the whole ramp on the floor")
+    assert scenario.load("circle", ["ground.ramp.x=40"]).ground is not None
