@@ -270,3 +270,14 @@ def test_a_ramp_beyond_the_arenas_walls_is_refused_word_for_word() -> None:
         f"{CIRCLE}: key 'ground.ramp': its corner ({40 - half:.6g}, -0.5) m lies outside the "
         "floor -4 <= x <= 34, -4 <= y <= 10 m; expected the whole ramp on the floor")
     assert scenario.load("circle", ["ground.ramp.x=40"]).ground is not None
+
+
+def test_from_dict_names_its_source_for_a_bad_inline_robot() -> None:
+    """from_dict on its own (no file: load checks the robot before it gets there)."""
+    d = scenario.load("circle").as_dict()
+    d["robot"] = {"body": {"mass": -1}}
+    with pytest.raises(scenario.ScenarioError) as info:
+        scenario.from_dict(d, "my.toml")
+    assert str(info.value) == (
+        "my.toml: key 'robot': key 'body.mass' = -1: expected a finite number > 0 [kg] (the "
+        "whole robot's mass, wheels included)")
