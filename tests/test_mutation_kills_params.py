@@ -203,3 +203,18 @@ def test_yaw_inertia_must_exceed_what_the_wheels_have() -> None:
     assert msg.endswith(" kg m^2 (the wheels alone have that much yaw inertia about the CoM)")
     bound = float(msg.split("expected > ")[1].split(" ")[0])
     assert bound == pytest.approx(wheels + offset, rel=1e-3)
+
+
+@pytest.mark.parametrize(("fork_drop", "text"), [
+    (0.5, "0.525 m (the caster wheel's bottom is 460 mm below the floor: the caster would lift "
+          "the drive wheels off it)"),
+    (0.02, "0.045 m (the caster wheel's bottom is 20 mm above the floor: the caster would not "
+           "touch the floor)"),
+])
+def test_swivel_mount_height_error_gives_the_gap_in_mm(fork_drop: float, text: str) -> None:
+    """mount_height 0.065 m against fork_drop + radius 0.025 m: the wheel's bottom sits
+    |0.065 - fork_drop - 0.025| below or above the floor (CI's sample, _check_swivel 17)."""
+    with pytest.raises(ParameterError) as info:
+        RobotParams(caster="swivel", caster_fork_drop=fork_drop)
+    assert str(info.value) == ("RobotParams.caster_mount_height = 0.065: expected "
+                               f"caster_fork_drop + caster_radius = {text}")
