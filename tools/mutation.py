@@ -72,6 +72,7 @@ TARGETS: dict[str, tuple[str, ...]] = {
     "twmr_mj/actuator.py": (),
     "twmr_mj/angles.py": (),
     "twmr_mj/scenario.py": (),
+    "twmr_mj/loop.py": (),
     "twmr_mj/reproduce.py": ("x_improvement", "x__short_holds", "x__cell", "x__failed"),
     "twmr_mj/tuning/tune.py": ("x_penalised_metrics", "xǁCostSpecǁ*"),
 }
