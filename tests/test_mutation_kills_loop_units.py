@@ -16,6 +16,7 @@ import pytest
 from tests import loop_cases
 from twmr_mj import loop, scenario
 from twmr_mj.actuator import traction_limit
+from twmr_mj.controllers.sliding import NominalModel
 from twmr_mj.params import RobotParams
 from twmr_mj.plant import Plant
 
@@ -201,7 +202,13 @@ WATCHED = {
     "measurement, torque plant, bfsmc": ("infinity", [
         "duration=0.05", "controller=bfsmc", "estimator=measurement", "plant=torque",
         "sensors.pose_rate=500", "sensors.pose_noise_std=[0.01, 0.02, 0.03]",
-        "disturbances.torque.step=0.2", "disturbances.torque.step_until=0.02"]),
+        "disturbances.torque.step=0.2", "disturbances.torque.step_until=0.02",
+        "disturbances.force.fx=1.5", "disturbances.force.fx_start=0.02",
+        "disturbances.force.fx_end=0.03"]),
+    "sine torque, lateral force": ("circle", [
+        "duration=0.04", "controller=bsmc", "disturbances.torque.sine_amplitude=0.3",
+        "disturbances.torque.sine_omega=50.0", "disturbances.force.fy=2.0",
+        "disturbances.force.fy_start=0.01", "disturbances.force.fy_end=0.02"]),
     "truth, pi": ("spiral", ["duration=0.05", "controller=pi", "estimator=truth"]),
     "absmc": ("square", ["duration=0.05", "controller=absmc"]),
 }
@@ -223,8 +230,14 @@ def test_every_frame_is_the_steps_own_numbers(case: str) -> None:
     assert w.closed == [r]
 
 
-def test_the_slip_moves_the_chassis_by_its_speed_in_its_window_only() -> None:
-    sc = scenario.load("circle", WATCHED["ekf, encoders, dropouts, torque and force"][1])
+@pytest.mark.parametrize("sets", [
+    WATCHED["ekf, encoders, dropouts, torque and force"][1],
+    ["duration=0.03", "disturbances.slip.vx=0.3", "disturbances.slip.vx_start=0.01",
+     "disturbances.slip.vx_end=0.02"],
+    ["duration=0.03", "disturbances.slip.vy=0.3", "disturbances.slip.vy_start=0.005",
+     "disturbances.slip.vy_end=0.02"]], ids=["both", "x only", "y only"])
+def test_the_slip_moves_the_chassis_by_its_speed_in_its_window_only(sets: list[str]) -> None:
+    sc = scenario.load("circle", sets)
     p = loop.build(sc)
     seen: list[tuple[int, float, float]] = []
     physics = p.physics_step
@@ -540,7 +553,10 @@ def test_make_controllers_passes_the_scenarios_gains() -> None:
     b = command.__self__  # type: ignore[attr-defined]
     for key, val in sc.gains["backstepping"].items():
         assert getattr(b, key) == val
-    assert loop.make_inner_loop(sc, RobotParams()).k_v == g["k_v"]  # type: ignore[attr-defined]
+    heavy = RobotParams(m=13.0, I=1.2)
+    assert loop.make_inner_loop(sc, heavy).k_v == g["k_v"]  # type: ignore[attr-defined]
+    assert loop.make_inner_loop(sc, heavy).model == \
+        NominalModel.from_params(heavy)  # type: ignore[attr-defined]
 
 
 def test_the_pi_loop_is_surfaceless_and_passes_through() -> None:

@@ -1,6 +1,8 @@
-"""Tests for the survivors of the full mutation run of ``loop.py`` (tests/README.md): each
-names the mutants it kills. (A file of its own: mutmut drops the verdicts of the functions an
-edited test file reaches, so the kill tests go into the file the first full run did not use.)"""
+"""Fast tests of ``loop.py``'s measurement streams, plug-in paths and fused estimator (the
+mutation tests of ``loop.py``, tests/README.md). This folder is in mutmut's test selection as a
+folder: mutmut drops every verdict of the functions an *edited* test file reaches (for
+``loop.py``'s tests that is the whole control loop), so the tests for the survivors of a full
+run go into new files here, which mutmut picks up without a change of its configuration."""
 
 from __future__ import annotations
 
@@ -49,8 +51,7 @@ def test_take_gives_what_next_gives_across_blocks() -> None:
 def test_encoder_block_gives_what_encoder_noise_gives() -> None:
     a, b = loop.MeasurementStream(_noisy(), 10), loop.MeasurementStream(_noisy(), 10)
     one = np.array([a.encoder_noise(k) for k in range(2500)])
-    blocks = np.concatenate([b.encoder_block(0, 700), b.encoder_block(700, 1300),
-                             b.encoder_block(2000, 500)])
+    blocks = np.concatenate([b.encoder_block(0, 700), b.encoder_block(700, 1800)])
     np.testing.assert_array_equal(blocks, one)
     assert one.shape == (2500, 2)
     assert np.std(one) == pytest.approx(0.05, rel=0.05) and abs(np.mean(one)) < 0.005
