@@ -281,3 +281,23 @@ def test_from_dict_names_its_source_for_a_bad_inline_robot() -> None:
     assert str(info.value) == (
         "my.toml: key 'robot': key 'body.mass' = -1: expected a finite number > 0 [kg] (the "
         "whole robot's mass, wheels included)")
+
+
+def test_a_ramp_the_motors_cannot_climb_is_warned_with_its_text(tmp_path: Path) -> None:
+    """``load`` warns with ``ground.climb_warning``'s line itself (scenario.load 152: the
+    warning raised without its text survived CI's sample of 2026-12-22; planted by hand, this
+    test fails). 36 deg is above the thesis robot's 34.8 deg (tests/test_ground.py)."""
+    import warnings
+
+    from twmr_mj import ground
+
+    path = tmp_path / "steep.toml"
+    path.write_text("trajectory = 'circle'\n[ground.ramp]\nangle = 36\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sc = scenario.load(str(path))
+    assert sc.ground is not None
+    texts = [str(w.message) for w in caught if issubclass(w.category, scenario.ScenarioWarning)]
+    want = ground.climb_warning(sc.ground, sc.plant_params(), str(path))
+    assert want is not None and "cannot climb" in want
+    assert texts == [want]
