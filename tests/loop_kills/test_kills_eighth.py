@@ -3,22 +3,8 @@ hand: the test fails)."""
 
 from __future__ import annotations
 
+from tests.test_mutation_kills_loop_units import _Sink
 from twmr_mj import loop, scenario
-
-
-class _Sink:
-    def __init__(self, rate: float) -> None:
-        self.rate = rate
-        self.ts: list[float] = []
-
-    def open(self, sc: object, plant: object) -> None:
-        pass
-
-    def write(self, f: tuple[float, ...]) -> None:
-        self.ts.append(f[0])
-
-    def close(self, result: object) -> None:
-        pass
 
 
 def test_a_sink_at_the_control_rate_or_faster_gets_every_step() -> None:
