@@ -115,14 +115,18 @@ class MeasurementStream:
             noise[hit, 0] += f["outlier_size"] * np.cos(ang[hit])
             noise[hit, 1] += f["outlier_size"] * np.sin(ang[hit])
         self._block = (noise, lost, hit)
-        self._rows = [None if gone else (a, b, c, int(h)) for (a, b, c), gone, h in
-                      zip(noise.tolist(), lost.tolist(), hit.tolist(), strict=True)]
+        self._rows = []  # the block as Python rows, built by the first next() that reads it
         self._pos = 0
 
     def next(self) -> tuple[float, float, float, int] | None:
         """The next measurement's noise (dx, dy, dtheta, is_outlier), or None if it is lost."""
-        if self._pos >= len(self._rows):
+        if self._pos >= self.BLOCK or self._block is None:
             self._refill()
+        if not self._rows:  # the scalar loop's rows; the batch engine reads the arrays (take)
+            assert self._block is not None  # set by _refill
+            noise, lost, hit = self._block
+            self._rows = [None if gone else (a, b, c, int(h)) for (a, b, c), gone, h in
+                          zip(noise.tolist(), lost.tolist(), hit.tolist(), strict=True)]
         self._i += 1
         self._pos += 1
         return self._rows[self._pos - 1]
@@ -136,11 +140,11 @@ class MeasurementStream:
         hit = np.empty(count, dtype=bool)
         done = 0
         while done < count:
-            if self._pos >= len(self._rows):
+            if self._pos >= self.BLOCK or self._block is None:
                 self._refill()
             assert self._block is not None  # set by the first _refill
             b_noise, b_lost, b_hit = self._block
-            m = min(count - done, len(self._rows) - self._pos)
+            m = min(count - done, self.BLOCK - self._pos)
             sl = slice(self._pos, self._pos + m)
             noise[done:done + m] = b_noise[sl]
             lost[done:done + m] = b_lost[sl]
