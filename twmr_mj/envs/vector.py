@@ -42,7 +42,6 @@ from twmr_mj.lockstep import engine, kernels
 from twmr_mj.lockstep.controllers import BatchedBackstepping, BatchedBSMC
 from twmr_mj.lockstep.estimator import BatchedEKF
 from twmr_mj.lockstep.streams import StepStreams
-from twmr_mj.lockstep.vec import math_map
 from twmr_mj.loop import traction_limit
 
 __all__ = ["TrackingVectorEnv"]
@@ -299,7 +298,7 @@ class TrackingVectorEnv(VectorEnv):  # type: ignore[type-arg]
             self._inner._has_prev = True
             self._inner_args = engine._inner_args(self._inners, first=False)
         e = self._e  # (the rows of robots that did not run this step are stale: skipped)
-        math_map(math.hypot, e, self._rows[6][j], self._rows[7][j])
+        kernels.hypot_into(e, self._rows[6][j], self._rows[7][j])
         kernels.running_sums(j, running, self._first, e, self._rows[0], self._rows[1],
                              self._sum_e, self._sum_tau2, self._tv, self._prev_r, self._prev_l)
         self._first = False

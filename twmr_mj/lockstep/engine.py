@@ -31,7 +31,8 @@ Runs that stop (non-finite state, tracking error over ``limits.max_error``, a Mu
 a MuJoCo error, caught per simulation: ``fused``) are masked out and reported alone; the
 others go on. Results equal ``loop.run``'s bit for bit (``tests/test_lockstep_engine.py``,
 ``tests/test_lockstep_fused.py``): the transcendentals numpy computes differently from
-``math`` (atan2, tanh, hypot) go through ``math`` (``vec.math_map``) or the C library's.
+``math`` (atan2, tanh) go through the C library's, and ``math.hypot`` through
+``kernels.hypot``, a port of CPython's own algorithm.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ from twmr_mj.angles import yaw_from_quat_wxyz
 from twmr_mj.controllers.adaptive import make_adaptive
 from twmr_mj.controllers.sliding import NominalModel
 from twmr_mj.ground import Ground
-from twmr_mj.lockstep import fused
+from twmr_mj.lockstep import fused, kernels
 from twmr_mj.lockstep.controllers import (
     BatchedABFSMC,
     BatchedABSMC,
@@ -64,7 +65,6 @@ from twmr_mj.lockstep.controllers import (
 from twmr_mj.lockstep.estimator import BatchedEKF
 from twmr_mj.lockstep.metrics import BatchedMetrics
 from twmr_mj.lockstep.streams import StepStreams
-from twmr_mj.lockstep.vec import math_map
 from twmr_mj.loop import traction_limit
 from twmr_mj.params import RobotParams
 from twmr_mj.plant import build_model, compiled_model
@@ -493,7 +493,7 @@ class _Chunk:
 
         def finish_block(k0: int, rows: int) -> None:
             # the position error of the block's rows (math.hypot, as the scalar loop)
-            math_map(hypot, metrics.e[:rows].reshape(-1), ex_buf[:rows].reshape(-1),
+            kernels.hypot_into(metrics.e[:rows].reshape(-1), ex_buf[:rows].reshape(-1),
                      ey_buf[:rows].reshape(-1))
             metrics.flush(k0, rows, valid)
             mask = np.arange(rows)[:, None] < np.minimum(valid, rows)[None, :]

@@ -27,8 +27,8 @@ Bit-exactness with the scalar loop (``loop.run``, Python floats and ``math``):
   ``fastmath`` is set (it is not), so + - * / and sqrt round as CPython's do;
 * ``math.cos``, ``sin``, ``atan2``, ``tanh`` and ``np.fmod`` compile to the C library's functions,
   the ones CPython's ``math`` calls (measured equal on 10^5 random inputs; the tests compare
-  whole runs bit for bit). ``math.hypot`` is the exception (CPython has its own algorithm), so
-  the tracking error stays on ``vec.math_map(math.hypot)``;
+  whole runs bit for bit). ``math.hypot`` is the exception (CPython has its own algorithm):
+  :func:`hypot` ports it;
 * ``error_model="numpy"``: a float division by zero gives inf/nan, as the numpy code it
   replaces did, instead of raising.
 
@@ -74,6 +74,81 @@ def wrap_angle(a: float) -> float:
     if a <= -PI:
         a += TAU
     return a
+
+
+DBL_MIN = 2.2250738585072014e-308
+"""The smallest positive normal double (C's DBL_MIN)."""
+
+
+@_jit
+def _two_square(a):  # type: ignore[no-untyped-def]
+    """(hi, lo) with hi = fl(a * a) and hi + lo = a * a exactly (Dekker's product with
+    Veltkamp's split; exact while a * a neither overflows nor underflows, as for |a| < 1 here).
+    The lo of an exact product is unique, so an fma gives the same pair."""
+    c = 134217729.0 * a  # 2^27 + 1
+    a_hi = c - (c - a)
+    a_lo = a - a_hi
+    hi = a * a
+    lo = ((a_hi * a_hi - hi) + a_hi * a_lo + a_lo * a_hi) + a_lo * a_lo
+    return hi, lo
+
+
+@_jit
+def _norm2(x, y, m):  # type: ignore[no-untyped-def]
+    """sqrt(x^2 + y^2) for finite x, y >= 0 with m = max(x, y) > 0 a normal number: CPython's
+    ``vector_norm`` (Modules/mathmodule.c) for two coordinates: power-of-two scaling to
+    [0.5, 1), exact squares, a Neumaier sum started at 1.0, and one differential correction
+    of the square root."""
+    scale = math.ldexp(1.0, -math.frexp(m)[1])
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (x * scale, y * scale):
+        hi, lo = _two_square(v)
+        s = csum + hi
+        frac2 += (csum - s) + hi  # the fast two-sum's error: |csum| >= |hi| always
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_square(h)
+    hi, lo = -hi, -lo  # the exact square of h, subtracted
+    s = csum + hi
+    frac2 += (csum - s) + hi
+    csum = s
+    frac1 += lo
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return h / scale
+
+
+@_jit
+def hypot(x: float, y: float) -> float:
+    """``math.hypot(x, y)`` bit for bit: CPython computes it with its own algorithm (faithful,
+    almost always correctly rounded), which differs from the C library's ``hypot`` (numba's)
+    in the last bit on about 0.5 % of inputs here; the scalar loop's tracking error uses
+    ``math.hypot``. Measured equal to it on 10^7 random pairs over 1e-300..1e300 and on the
+    special values (tests/test_lockstep_kernels.py)."""
+    x, y = abs(x), abs(y)
+    found_nan = x != x or y != y
+    m = 0.0  # as CPython: the largest, NaN never taken
+    if x > m:
+        m = x
+    if y > m:
+        m = y
+    if math.isinf(m):
+        return m
+    if found_nan:
+        return math.nan
+    if m == 0.0:
+        return m
+    if math.frexp(m)[1] < -1023:  # 2^-1024 and below: ldexp(1.0, -e) would overflow
+        return DBL_MIN * _norm2(x / DBL_MIN, y / DBL_MIN, m / DBL_MIN)
+    return _norm2(x, y, m)
+
+
+@_jit
+def hypot_into(out, xs, ys):  # type: ignore[no-untyped-def]
+    """``out[i] = math.hypot(xs[i], ys[i])`` (:func:`hypot`) over 1-d float arrays [m]."""
+    for i in range(out.shape[0]):
+        out[i] = hypot(xs[i], ys[i])
+    return out
 
 
 @_jit

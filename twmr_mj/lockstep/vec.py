@@ -1,16 +1,15 @@
-"""Array helpers shared by the lockstep modules: array types and exact transcendentals (the
-angle wrap is ``kernels.wrap_angle``, compiled).
+"""Array types shared by the lockstep modules (the angle wrap is ``kernels.wrap_angle`` and
+the exact ``math.hypot`` is ``kernels.hypot``, both compiled).
 
-* :func:`math_map` evaluates a ``math`` function element by element. numpy's own ``tanh``,
-  ``arctan2``, ``hypot`` differ from ``math``'s (glibc's) by an ulp on 0.6-25 % of inputs on this
-  machine (AVX-512 builds); the scalar loop uses ``math``, so the batch uses it too and stays
-  bit-identical. ``sin`` and ``cos`` agree (measured on 10^6 random inputs) and stay numpy.
+numpy's own ``tanh``, ``arctan2``, ``hypot`` differ from ``math``'s by an ulp on 0.5-25 % of
+inputs on this machine (AVX-512 builds, and CPython's own hypot algorithm); the scalar loop uses
+``math``, so the batch's compiled kernels call the C library's functions, and port CPython's
+hypot, and stay bit-identical. ``sin`` and ``cos`` agree (measured on 10^6 random inputs).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,11 +18,3 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 TAU = math.tau
-
-
-
-def math_map(fn: Callable[..., float], out: FloatArray, *args: FloatArray) -> FloatArray:
-    """``out[i] = fn(args[0][i], ...)`` with the ``math`` function fn (bit-exact to the scalar
-    path); about 60 ns per element."""
-    out[:] = list(map(fn, *(a.tolist() for a in args)))
-    return out
