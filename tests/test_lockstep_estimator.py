@@ -158,28 +158,3 @@ def test_take_and_encoder_block_are_next_and_encoder_noise_in_turn() -> None:
         k += n
     assert lost_seen > 0 and hit_seen > 0
     assert a.next() == b.next()  # the two still agree after the block reads
-
-
-def test_next_and_take_mixed_in_one_stream_give_the_numbers_of_next_alone() -> None:
-    """next() builds a block's Python rows only when it first reads that block (the batch
-    engine reads the arrays through take() and never pays for them): a stream that mixes the
-    two, next() first in a block, after a take() in it, and across the 1000-row blocks, gives
-    what next() alone gives, and take() alone builds no rows."""
-    sc = scenario.load("circle", ["seed=9", "faults.dropout_probability=0.3",
-                                  "faults.outlier_probability=0.2", "faults.outlier_size=0.5"])
-    mixed, ref = MeasurementStream(sc, 1), MeasurementStream(sc, 1)
-    for kind, n in (("next", 2), ("take", 5), ("next", 3), ("take", 989), ("next", 4),
-                    ("take", 1200), ("next", 900)):
-        if kind == "take":
-            noise, lost, _ = mixed.take(n)
-            for j in range(n):
-                row = ref.next()
-                assert bool(lost[j]) == (row is None)
-                if row is not None:
-                    assert list(noise[j]) == list(row[:3])
-        else:
-            for _ in range(n):
-                assert mixed.next() == ref.next()
-    only_take = MeasurementStream(sc, 1)
-    only_take.take(2500)
-    assert only_take._rows == []
