@@ -287,8 +287,9 @@ def scenario_files(search: Sequence[str | Path] = ()) -> list[tuple[Path, list[P
 
 
 def _robot_value(value: Any, base: Path | None) -> Any:
-    """A scenario's ``robot`` string made absolute (a path relative to ``base``; a shipped
-    robot's name stays a name) so that it loads the same from anywhere."""
+    """A scenario's ``robot`` string as the absolute path of the robot file it names (a path
+    relative to ``base``, or a shipped robot's name, which resolves to its file under
+    ``models/``), so that it loads the same from anywhere."""
     if not isinstance(value, str):
         return value
     try:
