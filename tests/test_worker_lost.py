@@ -118,16 +118,38 @@ def test_a_worker_killed_mid_tune_changes_no_result(pool: Any,
     assert res.best_cost == straight.best_cost and res.runs == straight.runs == 12
 
 
+def _dask_cluster(n_workers: int) -> Any:
+    """A local Dask cluster of ``n_workers`` one-thread worker processes, each with its nanny.
+
+    Scheduler settings (read when the scheduler starts): ``allowed-failures`` 1, so a task on a
+    worker that dies twice is KilledWorker (two nanny restarts per Dask attempt, not Dask's
+    default four); ``worker-saturation`` 1.0, so a worker holds the one task it runs and not a
+    second one queued behind it (Dask's 1.1 rounds up to two per thread), so fewer ordinary
+    runs share the poisoned run's worker. Those that still do are KilledWorker beside it and
+    must come back through ``map_runs``'s rerun alone: the test checks every one of them.
+    """
+    import dask
+    import distributed
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        return distributed.LocalCluster(host="127.0.0.1", n_workers=n_workers,
+                                        threads_per_worker=1, processes=True,
+                                        dashboard_address=None)
+
+
 @pytest.mark.slow
+@pytest.mark.timeout(300)  # measured 22 s alone, about 60 s at load 4: never a hung CI
 def test_a_dask_worker_killed_mid_batch_and_a_poisoned_run(reference: Any,
                                                             capsys: pytest.CaptureFixture[str]
                                                             ) -> None:
     """Dask reruns a dead worker's tasks itself (its nanny restarts the worker); a task that
-    kills every worker it lands on ends in KilledWorker, given up the same way."""
-    distributed = pytest.importorskip("distributed")
+    kills every worker it lands on ends in KilledWorker, is run once more alone and given up,
+    and the ordinary runs beside it all complete (Dask marks those KilledWorker too when they
+    shared a dying worker often enough: ``map_runs`` runs them again alone)."""
+    pytest.importorskip("distributed")
     tasks, expect = reference
-    with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1,
-                                  processes=True, dashboard_address=None) as cluster, \
+    with _dask_cluster(2) as cluster, \
             batch.open_executor(scheduler=cluster.scheduler_address) as handle:
         pids = list(handle._client.run(os.getpid).values())
         killed: list[int] = []
@@ -145,4 +167,45 @@ def test_a_dask_worker_killed_mid_batch_and_a_poisoned_run(reference: Any,
     for task, out, ref in zip(tasks, outs, expect, strict=True):
         assert (out.reason == batch.LOST_REASON) if task.tag == POISON else _same(out, ref)
     lines = [x for x in capsys.readouterr().err.splitlines() if "worker crash" in x]
-    assert lines and "given up" in lines[-1], lines
+    assert lines and "1 given up after 2 attempts" in lines[-1], lines
+
+
+def _square_or_exit(x: int) -> int:
+    """x * x; for x < 0 the worker ends without a word."""
+    if x < 0:
+        os._exit(3)
+    return x * x
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)  # before the fix this map waited forever
+def test_a_dask_map_whose_cluster_has_no_worker_left_ends_with_no_workers() -> None:
+    """The cluster's one worker dies on the fourth of six items and its nanny does not bring it
+    back (told to close, as when a restart fails under load or the host is gone): the map ends
+    ``no_workers_timeout`` later with NoWorkers, which says how many runs were not done and
+    carries those that were (it used to wait on the futures forever)."""
+    import time
+
+    pytest.importorskip("distributed")
+    with _dask_cluster(1) as cluster, \
+            batch.open_executor(scheduler=cluster.scheduler_address,
+                                no_workers_timeout=3.0) as handle:
+        for nanny in cluster.workers.values():
+            nanny.close_gracefully(reason="test: no restart")
+        start = time.monotonic()
+        with pytest.raises(batch.NoWorkers, match=r"^dask tcp://127\.0\.0\.1:\d+ \(1 worker "
+                           r"threads\): no worker for 3 s; [3-6] of 6 run\(s\) not done$") as info:
+            batch.map_runs(handle, _square_or_exit, iter([0, 1, 2, -1, 4, 5]), window=2)
+        elapsed = time.monotonic() - start
+        assert not handle._client.nthreads()
+    assert 3.0 <= elapsed < 60.0, elapsed
+    assert 3 not in info.value.results  # the item that ended the worker
+    assert info.value.results == {i: i * i for i in info.value.results}
+    assert set(info.value.results) <= {0, 1, 2, 4, 5}
+
+
+def test_no_workers_timeout_must_be_positive() -> None:
+    pytest.importorskip("distributed")
+    with _dask_cluster(0) as cluster, pytest.raises(
+            batch.BatchError, match=r"^no_workers_timeout 0: expected seconds > 0$"):
+        batch.open_executor(scheduler=cluster.scheduler_address, no_workers_timeout=0)

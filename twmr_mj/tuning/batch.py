@@ -47,9 +47,11 @@ from twmr_mj.params import RobotParams
 __all__ = [
     "ENGINES",
     "LOST_REASON",
+    "NO_WORKERS_TIMEOUT",
     "RETRIES",
     "BatchError",
     "ExecutorHandle",
+    "NoWorkers",
     "ProgressLine",
     "RunOutcome",
     "RunTask",
@@ -561,6 +563,13 @@ def _group_key(task: RunTask) -> tuple[str, ...]:
 
 
 # ---- executors -----------------------------------------------------------------------------
+NO_WORKERS_TIMEOUT = 60.0
+"""Seconds a map on Dask waits while the scheduler has no worker (all died and none came back:
+a nanny restarts a dead worker in a few seconds) before it raises :class:`NoWorkers`, as
+Dask's own ``distributed.scheduler.no-workers-timeout`` fails unrunnable tasks (that setting is
+the scheduler's, off by default, and out of a client's reach)."""
+WORKER_POLL = 1.0
+"""Seconds between two looks at a Dask cluster's workers while a map waits for its runs."""
 ORPHAN_POLL = 0.5
 """Seconds between a pool worker's checks that the process which opened the pool is alive."""
 
@@ -617,6 +626,9 @@ class ExecutorHandle:
     ``map_outcomes(on_progress=...)`` reads its ``value``."""
     progress_topic: str | None = None
     """On Dask: the event topic this handle's tasks report their progress under."""
+    no_workers_timeout: float = NO_WORKERS_TIMEOUT
+    """On Dask: seconds :func:`map_runs` waits while the cluster has no worker before it
+    raises :class:`NoWorkers` (the default is :data:`NO_WORKERS_TIMEOUT`)."""
 
     @property
     def can_renew(self) -> bool:
@@ -632,12 +644,14 @@ class ExecutorHandle:
         return self.executor
 
     def close(self, cancel: bool = False) -> None:
-        """Shut the executor down (``cancel``: drop queued work first), then the client."""
+        """Shut the executor down (``cancel``: drop queued work first, as on a Dask cluster
+        left with no worker), then the client."""
         try:
             if isinstance(self.executor, cf.ProcessPoolExecutor):
                 self.executor.shutdown(wait=True, cancel_futures=cancel)
-            else:
-                self.executor.shutdown(wait=not cancel)
+            else:  # Dask: waiting for tasks that no worker will run would never end
+                self.executor.shutdown(wait=not cancel and (
+                    self._client is None or _workers_connected(self._client) > 0))
         finally:
             if self._client is not None:
                 self._client.close()
@@ -678,13 +692,16 @@ def check_scheduler(address: str) -> str:
 
 
 def open_executor(workers: int | None = None, scheduler: str | None = None, *,
-                  connect_timeout: float = 10.0) -> ExecutorHandle:
+                  connect_timeout: float = 10.0,
+                  no_workers_timeout: float | None = None) -> ExecutorHandle:
     """A process pool (default) or a Dask cluster's executor (``scheduler`` given).
 
     Args:
         workers: process-pool size (None: the CPUs available). Ignored with a scheduler.
         scheduler: ``tcp://HOST:PORT`` of a running Dask scheduler.
         connect_timeout: seconds to wait for the scheduler.
+        no_workers_timeout: on Dask, seconds a map waits while the cluster has no worker
+            before it gives up (:class:`NoWorkers`; None: :data:`NO_WORKERS_TIMEOUT`).
 
     Raises:
         BatchError: a bad worker count, a malformed or unreachable scheduler address, or
@@ -715,8 +732,13 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
         topic = f"twmr-mj-progress-{client.id}"
         count = EventCount()
         client.subscribe_topic(topic, count.add)
+        wait = NO_WORKERS_TIMEOUT if no_workers_timeout is None else float(no_workers_timeout)
+        if not wait > 0:
+            client.close()
+            raise BatchError(f"no_workers_timeout {no_workers_timeout}: expected seconds > 0")
         return ExecutorHandle(client.get_executor(pure=False), n, f"dask {scheduler} ({n} "
-                              "worker threads)", client, runs_done=count, progress_topic=topic)
+                              "worker threads)", client, runs_done=count, progress_topic=topic,
+                              no_workers_timeout=wait)
     n = check_workers(workers)
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch", "twmr_mj.lockstep"])
@@ -739,6 +761,26 @@ class WorkerLost(BatchError):
     """Tasks that killed their worker on every attempt (``map_runs`` without ``on_lost``)."""
 
 
+class NoWorkers(BatchError):
+    """A Dask cluster without a worker for ``no_workers_timeout`` seconds while runs were left.
+
+    Attributes:
+        results: the runs that had finished, by item index (the others never will).
+    """
+
+    def __init__(self, message: str, results: Mapping[int, Any]) -> None:
+        super().__init__(message)
+        self.results = dict(results)
+
+
+def _workers_connected(client: Any) -> int:
+    """Workers the Dask scheduler has now (0 if the scheduler does not answer in time)."""
+    try:
+        return len(client.nthreads(callback_timeout=10 * WORKER_POLL))
+    except Exception:  # a scheduler gone or not answering has no worker for us either
+        return 0
+
+
 def _lost_to_a_dead_worker(fut: cf.Future[Any]) -> bool:
     exc = fut.exception()
     return isinstance(exc, cf.BrokenExecutor) or type(exc).__name__ == "KilledWorker"
@@ -759,8 +801,13 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
     ``on_lost(index, item)``, or, without ``on_lost``, :class:`WorkerLost` is raised once
     every other task has finished. Runs are pure, so a retried run gives the result it would
     have given. What was retried is said in one line (``report``, default stderr). On Dask,
-    whose scheduler reruns a lost worker's tasks itself, a ``KilledWorker`` (a task that
-    killed workers its allowed number of times) is given up the same way.
+    whose scheduler reruns a lost worker's tasks itself, a ``KilledWorker`` (a task that was on
+    a worker when it died, the scheduler's ``allowed-failures`` + 1 times) is run once more
+    alone, once the tasks in flight are done, since Dask counts every task on a dying worker
+    (the one beside the culprit too); ``KilledWorker`` alone gives it up; and a cluster left
+    with no worker (all died, none came back) for ``handle.no_workers_timeout`` seconds
+    (:data:`NO_WORKERS_TIMEOUT`) ends the map with :class:`NoWorkers`, which says how many
+    runs were not done and carries those that were: the map never waits forever.
 
     Args:
         handle: an :class:`ExecutorHandle` or any ``Executor`` (only a handle from
@@ -778,6 +825,8 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
         KeyboardInterrupt: Ctrl-C: futures not started are cancelled first; the runs in flight
             are left to finish and their results dropped.
         WorkerLost: tasks given up, without ``on_lost``.
+        NoWorkers: on Dask, no worker for ``handle.no_workers_timeout`` seconds [s] while runs
+            were left (those in flight are cancelled).
         Exception: the first exception a run raised (the rest are cancelled).
     """
     from collections import deque
@@ -794,6 +843,29 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
     losses: dict[int, int] = {}
     given_up: list[int] = []
     crashes = 0
+    client = handle._client if isinstance(handle, ExecutorHandle) else None
+    total: list[int] = []  # items read so far (the length of ``items`` is not known up front)
+
+    def wait(futs: list[cf.Future[R]], when: str = cf.ALL_COMPLETED) -> set[cf.Future[R]]:
+        """``cf.wait``; on Dask, bounded by the cluster having a worker (NoWorkers)."""
+        if client is None:
+            return cf.wait(futs, return_when=when)[0]
+        assert isinstance(handle, ExecutorHandle)
+        since: float | None = None
+        while True:
+            done, left = cf.wait(futs, timeout=WORKER_POLL, return_when=when)
+            if not left or (done and when == cf.FIRST_COMPLETED):
+                return done
+            if _workers_connected(client):
+                since = None
+                continue
+            now = time.monotonic()
+            since = now if since is None else since
+            if now - since >= handle.no_workers_timeout:
+                n = len(total) + sum(1 for _ in it)
+                raise NoWorkers(f"{handle.description}: no worker for "
+                                f"{handle.no_workers_timeout:g} s; {n - len(results)} of {n} "
+                                "run(s) not done", results)
 
     def fill() -> None:
         while len(pending) < limit:
@@ -801,6 +873,7 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
                 i, item = next(it)
             except StopIteration:
                 return
+            total.append(i)
             pending[executor.submit(fn, item)] = (i, item)
 
     def record(i: int, res: R) -> None:
@@ -832,22 +905,25 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
     try:
         fill()
         while pending or suspects:
-            if suspects:  # alone on the pool: a death now is this task's
+            if suspects and not pending:  # alone on the executor: a death now is this task's
                 i, item = suspects.popleft()
                 fut = executor.submit(fn, item)
-                cf.wait([fut])
-                if _lost_to_a_dead_worker(fut):
+                wait([fut])
+                if not _lost_to_a_dead_worker(fut):
+                    record(i, fut.result())
+                elif client is not None:  # Dask: alone, it killed its allowed number of workers
+                    crashes += 1
+                    lost(i, item, final=True)
+                else:
                     executor = renew(fut.exception())
                     lost(i, item, front=True)
-                else:
-                    record(i, fut.result())
                 if not suspects:
                     fill()
                 continue
-            done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+            done = wait(list(pending), cf.FIRST_COMPLETED)
             dead = [f for f in done if _lost_to_a_dead_worker(f)]
             if dead and isinstance(executor, cf.ProcessPoolExecutor):
-                cf.wait(list(pending))  # a broken pool fails all the others at once
+                wait(list(pending))  # a broken pool fails all the others at once
                 for fut in sorted(pending, key=lambda f: pending[f][0]):
                     i, item = pending[fut]
                     if _lost_to_a_dead_worker(fut):
@@ -859,12 +935,13 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
                 continue
             for fut in done:
                 i, item = pending.pop(fut)
-                if fut in dead:  # Dask: its scheduler already reran it on other workers
-                    crashes += 1
-                    lost(i, item, final=True)
+                if fut in dead:  # Dask: its scheduler reran it on other workers, then gave up;
+                    crashes += 1  # beside others it may only have shared the culprit's worker,
+                    lost(i, item)  # so it is run once more alone (once the others are done)
                 else:
                     record(i, fut.result())
-            fill()
+            if not suspects:
+                fill()
     except BaseException:
         for fut in pending:
             fut.cancel()
@@ -873,13 +950,15 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
         ok = sum(1 for i in losses if i not in given_up)
         line = (f"twmr-mj: {crashes} worker crash(es) during the batch: {len(losses)} task(s) "
                 f"run again on a fresh pool, {ok} recovered")
+        attempts = max((losses[i] for i in given_up), default=0)
         if given_up:
-            line += (f", {len(given_up)} given up after {retries + 1} attempts (task(s) "
+            line += (f", {len(given_up)} given up after {attempts} attempts (task(s) "
                      f"{', '.join(f'#{i}' for i in sorted(given_up))} kill their worker)")
         (report or _stderr_line)(line)
     if given_up and on_lost is None:
+        attempts = max(losses[i] for i in given_up)
         raise WorkerLost(f"task(s) {', '.join(f'#{i}' for i in sorted(given_up))} killed their "
-                         f"worker on each of {retries + 1} attempts")
+                         f"worker on each of {attempts} attempts")
     return [results[i] for i in range(len(results))]
 
 
