@@ -269,12 +269,16 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
             return k
         step_sense = (has_enc, enc_r, enc_l, half_r, r_over_2l, any_arrived[j], arrived, nx,
                       ny, nth)
+        # ``predict`` a bool computed, not the constants False / True: numba would type those
+        # as two literals and compile control_step (and control_command) once for each, and a
+        # third time for the plain bool of envs.vector's call
+        predict = k != 0
         if k == 0:
-            n_bad = kernels.control_step(j, t, False, est, plant, step_sense, scratch_rows,
+            n_bad = kernels.control_step(j, t, predict, est, plant, step_sense, scratch_rows,
                                          flag_rows, ekf, outer, ref, slices, inner_first, act,
                                          rows, bad)
         else:
-            n_bad = kernels.control_step(j, t, True, est, plant, step_sense, scratch_rows,
+            n_bad = kernels.control_step(j, t, predict, est, plant, step_sense, scratch_rows,
                                          flag_rows, ekf, outer, ref, slices, inner, act, rows,
                                          bad)
         if n_bad:

@@ -258,9 +258,10 @@ def _pi(prm, lo, hi, v_c, w_c, v, w, tau_r, tau_l, active, bad):  # type: ignore
 
 
 @_jit
-def _notify(prm, lo, hi, sat):  # type: ignore[no-untyped-def]
-    """The inner loop's conditional integration: was this step's torque clipped."""
-    flag = prm[0][0]
+def _notify(flag, lo, hi, sat):  # type: ignore[no-untyped-def]
+    """The inner loop's conditional integration: was this step's torque clipped (``flag`` is
+    the loop's own saturation flags, ``prm[0][0]`` of its ``*_args``: one boolean array type
+    for every loop, so this compiles once, not once per loop's ``prm`` tuple type)."""
     for li in range(hi - lo):
         flag[li] = sat[lo + li]
 
@@ -897,11 +898,11 @@ def control_torque(j, t, plant, scratch_rows, flag_rows, outer, ref, slices, inn
             active, bad)
     n_bad = _actuate(j, t, plant, act, scratch, flags, ref, rows, bad)
     sat = flags[0]
-    _notify(prm_b, b_lo, b_hi, sat)
-    _notify(prm_f, f_lo, f_hi, sat)
-    _notify(prm_p, p_lo, p_hi, sat)
-    _notify(prm_ab, ab_lo, ab_hi, sat)
-    _notify(prm_af, af_lo, af_hi, sat)
+    _notify(prm_b[0][0], b_lo, b_hi, sat)
+    _notify(prm_f[0][0], f_lo, f_hi, sat)
+    _notify(prm_p[0][0], p_lo, p_hi, sat)
+    _notify(prm_ab[0][0], ab_lo, ab_hi, sat)
+    _notify(prm_af[0][0], af_lo, af_hi, sat)
     return n_bad
 
 
