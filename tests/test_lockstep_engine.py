@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 
@@ -164,11 +165,14 @@ def test_timesteps_are_split_into_groups() -> None:
 
 
 @pytest.mark.slow
-def test_full_duration_equals_scalar() -> None:
-    scs = [scenario.load(name, [f"controller={c}"]) for name in _batchable()
-           for c in CONTROLLERS]
+def test_full_duration_equals_scalar(scalar_full_run: Any) -> None:
+    """The engine against ``loop.run`` of the same scenarios (``scalar_full_run``: each run
+    once per test process, test_loop's convergence test reads the nominal ones too)."""
+    keys = [(name, c) for name in _batchable() for c in CONTROLLERS]
+    scs = [scenario.load(name, [f"controller={c}"]) for name, c in keys]
     res = run_batch(scs)
-    worst = max(_assert_same(sc, r, _scalar(sc)) for sc, r in zip(scs, res, strict=True))
+    worst = max(_assert_same(sc, r, scalar_full_run(*key))
+                for key, sc, r in zip(keys, scs, res, strict=True))
     print(f"largest relative metric difference over {len(scs)} runs of 30 s: {worst:.3g}")
 
 

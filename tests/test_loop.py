@@ -4,6 +4,7 @@ runs are deterministic, limits stop a run with the time and the reason."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,9 +17,11 @@ NOMINAL = ("circle", "infinity", "spiral", "square", "stair")
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NOMINAL)
 @pytest.mark.parametrize("controller", ["bsmc", "bfsmc", "pi"])
-def test_every_scenario_converges_from_its_offset(name: str, controller: str) -> None:
+def test_every_scenario_converges_from_its_offset(name: str, controller: str,
+                                                 scalar_full_run: Any) -> None:
     sc = scenario.load(name, [f"controller={controller}"])
-    result = loop.run(sc, trace_every=0.01)
+    result = scalar_full_run(name, controller)  # loop.run(sc, trace_every=0.01), shared
+    assert result.trace["t"][1] - result.trace["t"][0] == pytest.approx(0.01)
     e, t = result.trace["e"], result.trace["t"]
     assert e[0] == pytest.approx(math.hypot(*sc.initial_offset[:2]), abs=1e-3)
     tail = t > t[-1] - 5.0

@@ -223,15 +223,16 @@ def test_validate_summary_names_the_largest_differences_and_the_margin(suite: An
 
 
 @pytest.mark.parametrize("model", ["precise", "simplified"])
-def test_readme_validate_block_is_the_command_s_output(model: str) -> None:
+def test_readme_validate_block_is_the_command_s_output(model: str,
+                                                        validation_suite: Any) -> None:
     """The README's numbers of the cross-check come from `validate --readme`: a fresh run
     writes the same paragraph (the README cannot drift from the code)."""
-    from twmr_mj import readme_block, validation
+    from twmr_mj import readme_block
     from twmr_mj.commands.validate import readme_name
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
     block = readme_block.read_block(readme, readme_name(model))
-    assert block == validation.run_suite(model=model).summary()  # type: ignore[arg-type]
+    assert block == validation_suite(model).summary()  # validation.run_suite(model=model)
 
 
 def test_tune_convergence_has_integer_iterations_and_the_cost_unit() -> None:

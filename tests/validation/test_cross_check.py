@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -13,8 +14,9 @@ from twmr_mj import validation
 
 
 @pytest.fixture(scope="module")
-def precise() -> validation.Report:
-    return validation.run_suite(model="precise")
+def precise(validation_suite: Any) -> validation.Report:
+    """``validation.run_suite(model="precise")`` (shared with test_run_figures.py)."""
+    return validation_suite("precise")
 
 
 def test_mujoco_agrees_with_the_precise_analytic_plant(precise: validation.Report) -> None:
@@ -35,10 +37,10 @@ def test_section_3_2_5_motions(precise: validation.Report) -> None:
     assert abs(spin.theta[-1]) > 10.0 and max(abs(spin.x).max(), abs(spin.y).max()) < 0.2
 
 
-def test_simplified_model_is_measurably_worse() -> None:
+def test_simplified_model_is_measurably_worse(validation_suite: Any) -> None:
     """The thesis's d = 0 model without wheel inertia misses the curved motions by decimetres:
     the suite must detect it (this is what makes the precise model's pass meaningful)."""
-    simple = validation.run_suite(model="simplified")
+    simple = validation_suite("simplified")  # validation.run_suite(model="simplified")
     by = {r.program: r for r in simple.programs}
     assert by["right<left"].position_m > 0.05
     assert by["opposite"].heading_deg > 5.0
