@@ -494,7 +494,7 @@ class _Chunk:
         def finish_block(k0: int, rows: int) -> None:
             # the position error of the block's rows (math.hypot, as the scalar loop)
             kernels.hypot_into(metrics.e[:rows].reshape(-1), ex_buf[:rows].reshape(-1),
-                     ey_buf[:rows].reshape(-1))
+                               ey_buf[:rows].reshape(-1))
             metrics.flush(k0, rows, valid)
             mask = np.arange(rows)[:, None] < np.minimum(valid, rows)[None, :]
             cnt["meas"] += (streams.scheduled[:rows] & mask).sum(axis=0)

@@ -83,8 +83,10 @@ DBL_MIN = 2.2250738585072014e-308
 @_jit
 def _two_square(a):  # type: ignore[no-untyped-def]
     """(hi, lo) with hi = fl(a * a) and hi + lo = a * a exactly (Dekker's product with
-    Veltkamp's split; exact while a * a neither overflows nor underflows, as for |a| < 1 here).
-    The lo of an exact product is unique, so an fma gives the same pair."""
+    Veltkamp's split), while a * a does not underflow; the lo of an exact product is unique,
+    so an fma gives the same pair. For |a| < 1 (the scaled coordinates) it cannot overflow;
+    where it underflows (a coordinate below about 1e-154 times the other) lo may not be exact,
+    but it is then far below the last bit of the sum it joins (>= 1), so the norm is the same."""
     c = 134217729.0 * a  # 2^27 + 1
     a_hi = c - (c - a)
     a_lo = a - a_hi
@@ -123,8 +125,8 @@ def hypot(x: float, y: float) -> float:
     """``math.hypot(x, y)`` bit for bit: CPython computes it with its own algorithm (faithful,
     almost always correctly rounded), which differs from the C library's ``hypot`` (numba's)
     in the last bit on about 0.5 % of inputs here; the scalar loop's tracking error uses
-    ``math.hypot``. Measured equal to it on 10^7 random pairs over 1e-300..1e300 and on the
-    special values (tests/test_lockstep_kernels.py)."""
+    ``math.hypot``. Equal to it bit for bit on 1.4 x 10^6 random pairs over 1e-300..1e300 and
+    on every pair of the special values (tests/test_lockstep_hypot.py)."""
     x, y = abs(x), abs(y)
     found_nan = x != x or y != y
     m = 0.0  # as CPython: the largest, NaN never taken

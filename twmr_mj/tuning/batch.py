@@ -946,19 +946,19 @@ def map_runs(handle: ExecutorHandle | cf.Executor, fn: Callable[[T], R], items: 
         for fut in pending:
             fut.cancel()
         raise
+    attempts = max((losses[i] for i in given_up), default=0)  # given up: each is in losses
+    culprits = ", ".join(f"#{i}" for i in sorted(given_up))
     if losses:
         ok = sum(1 for i in losses if i not in given_up)
         line = (f"twmr-mj: {crashes} worker crash(es) during the batch: {len(losses)} task(s) "
                 f"run again on a fresh pool, {ok} recovered")
-        attempts = max((losses[i] for i in given_up), default=0)
         if given_up:
             line += (f", {len(given_up)} given up after {attempts} attempts (task(s) "
-                     f"{', '.join(f'#{i}' for i in sorted(given_up))} kill their worker)")
+                     f"{culprits} kill their worker)")
         (report or _stderr_line)(line)
     if given_up and on_lost is None:
-        attempts = max(losses[i] for i in given_up)
-        raise WorkerLost(f"task(s) {', '.join(f'#{i}' for i in sorted(given_up))} killed their "
-                         f"worker on each of {attempts} attempts")
+        raise WorkerLost(f"task(s) {culprits} killed their worker on each of {attempts} "
+                         "attempts")
     return [results[i] for i in range(len(results))]
 
 
