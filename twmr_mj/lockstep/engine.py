@@ -10,8 +10,9 @@ One control step for all simulations at once (the scalar ``loop.run`` step, same
       rows -> tracking-error bound -> kinematic slip -> mj_step x n_substeps per simulation
 
 The steps of a block of 1000 run in one compiled call (``fused.run_steps``: the step above is
-``kernels.control_step``, the physics MuJoCo's C ``mj_step`` on each simulation's own
-MjModel, its state row swapped into one shared MjData); per block, Python draws the noise
+``kernels.control_step``, the physics MuJoCo's C ``mj_step`` on each simulation's model
+values, copied into one shared MjModel (``shared_model``), its state row swapped into one
+shared MjData, MuJoCo's timer clock off); per block, Python draws the noise
 rows, samples the references (each reference once, ``sample_array``), folds the metrics and
 checks MuJoCo's warnings.
 
@@ -19,13 +20,14 @@ Everything that varies per run is per simulation: gains, seeds, initial offsets,
 (simulations are sorted by controller and reference so each is a contiguous slice),
 disturbances, wheel friction (``dof_frictionloss``), plant parameters (every model field in
 which the run's compiled model differs from the base model is copied into its model, so each
-simulation runs exactly the model the scalar path compiles; ``mj_setConst`` is not called
-because the copied fields already are the compiled constants; simulations with equal models
-share one), torque mode, faults, estimator and pose rate. Simulations of one chunk share
-physics_dt, n_substeps and the robot; ``run_batch`` groups the scenarios by them and runs the
-groups one after the other, in chunks of at most ``nsim`` (memory is flat: no traces, one
-chunk's buffers at a time). Which fields may differ is ``mujoco.batch.MODEL_FIELDS``'s list
-(the fields a ``mujoco.batch.Batch`` can expand), so the models stay of one structure.
+simulation runs exactly the model the scalar path compiles, with its mjStatistic;
+``mj_setConst`` is not called because the copied fields already are the compiled constants;
+simulations with equal models share one), torque mode, faults, estimator and pose rate.
+Simulations of one chunk share physics_dt, n_substeps and the robot; ``run_batch`` groups
+the scenarios by them and runs the groups one after the other, in chunks of at most ``nsim``
+(memory is flat: no traces, one chunk's buffers at a time). Which fields may differ is
+``mujoco.batch.MODEL_FIELDS``'s list (the fields a ``mujoco.batch.Batch`` can expand), so the
+models stay of one structure.
 
 Runs that stop (non-finite state, tracking error over ``limits.max_error``, a MuJoCo warning,
 a MuJoCo error, caught per simulation: ``fused``) are masked out and reported alone; the
@@ -64,6 +66,7 @@ from twmr_mj.lockstep.controllers import (
 )
 from twmr_mj.lockstep.estimator import BatchedEKF
 from twmr_mj.lockstep.metrics import BatchedMetrics
+from twmr_mj.lockstep.shared_model import physics_plan
 from twmr_mj.lockstep.streams import StepStreams
 from twmr_mj.loop import traction_limit
 from twmr_mj.params import RobotParams
@@ -345,6 +348,11 @@ class _Chunk:
                 mi = models[key] = copy.copy(model)
                 for name, value in fields:
                     getattr(mi, name)[...] = value
+                if fields:  # mjStatistic too: the solver's tolerance scales by meaninertia
+                    own = compiled_model(p, ground=ground).stat
+                    for k in ("meaninertia", "meanmass", "meansize", "extent"):
+                        setattr(mi.stat, k, getattr(own, k))
+                    mi.stat.center[:] = own.center
                 mi.dof_frictionloss[self.dof_r], mi.dof_frictionloss[self.dof_l] = sc.friction
                 if tm:
                     mi.actuator_gainprm[:] = 0.0
@@ -521,9 +529,10 @@ class _Chunk:
         inner_later = _inner_args(inners, first=False)
         ekf_args = (ekf._F, ekf._I, ekf._B, bool(ekf._has_q), float(ekf.dt))
         bad = np.zeros(n, dtype=np.int64)
-        phys = (np.array([m._address for m in self.models], dtype=np.intp), self.data._address,
-                fused.warning_address(self.data), self.state, self.warns, scs[0].n_substeps,
-                fused.jump_buffer(), fused.message_buffer())
+        plan = physics_plan(self.models)  # kept alive to the end: its model addresses
+        phys = (plan.addresses, self.data._address, fused.warning_address(self.data),
+                self.state, self.warns, scs[0].n_substeps, fused.jump_buffer(),
+                fused.message_buffer(), plan.patch)
         events = (n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good)
         stop_kind = np.zeros(n, dtype=np.int64)
         stop_k = np.zeros(n, dtype=np.int64)
@@ -554,7 +563,7 @@ class _Chunk:
                     reason[i] = f"MuJoCo error: {text}"
 
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"), \
-                fused.errors_caught():
+                fused.errors_caught(), fused.timer_off():
             for k0 in range(0, k_end, BLOCK):
                 rows = min(BLOCK, k_end - k0)
                 valid[:] = np.where(active, BLOCK, 0)

@@ -5,8 +5,9 @@ returning to Python: per step the events the Python loop handled (a run's durati
 the ``faults.nan_at`` NaN, the stops on a non-finite state and on the tracking-error bound),
 one :func:`kernels.control_step` (unchanged: the same stages the classes' tests test), the
 kinematic slip, and ``n_substeps`` calls to MuJoCo's C ``mj_step`` per simulation on its
-own ``mjModel`` (the base model with the fields its plant changes; equal ones shared) and one
-shared ``mjData``, into which the simulation's state row (``mj_getState``'s integration state:
+model (the base model with the fields its plant changes: one shared ``mjModel`` into which
+:func:`load_fields` copies the bytes that differ, ``shared_model``) and one shared
+``mjData``, into which the simulation's state row (``mj_getState``'s integration state:
 time, qpos, qvel, warm start, ctrl, applied forces) and warning counters are loaded before its
 step and saved after it, as a non-persistent ``mujoco.batch.Batch`` does (the step depends on
 nothing else: bit-identical to one MjData per simulation, which MuJoCo documents for its
@@ -56,7 +57,8 @@ from numba.extending import intrinsic
 from twmr_mj.lockstep import kernels
 
 __all__ = ["NWARN", "SPEC", "STOP_BOUND", "STOP_ERROR", "STOP_FINISHED", "STOP_NONFINITE",
-           "errors_caught", "jump_buffer", "message_buffer", "run_steps", "warning_address"]
+           "errors_caught", "jump_buffer", "load_fields", "message_buffer", "run_steps",
+           "timer_off", "warning_address"]
 
 LIB = str(Path(mujoco.__file__).parent / f"libmujoco.so.{mujoco.__version__}")
 llvm.load_library_permanently(LIB)  # before any cached kernel that calls into it is loaded
@@ -187,6 +189,23 @@ def errors_caught() -> Iterator[None]:
             slot.value = old
 
 
+@contextlib.contextmanager
+def timer_off() -> Iterator[None]:
+    """MuJoCo's ``mjcb_time`` is NULL inside the block, so ``mj_step`` reads no clock.
+
+    The bindings set it to a callback of theirs (``mujoco.get_mjcb_time()`` still says None)
+    that ``mj_step`` calls at each of its stages for ``mjData.timer``: about 30 clock reads
+    per step, 7-10 % of a step of this robot (``tools/bench_batch.py``'s ``mj_step without
+    the timer``). Nothing here reads the timers; the physics does not depend on them."""
+    slot = ctypes.c_void_p.in_dll(ctypes.CDLL(LIB), "mjcb_time")
+    old = slot.value
+    slot.value = None
+    try:
+        yield
+    finally:
+        slot.value = old
+
+
 def warning_address(data: mujoco.MjData) -> int:
     """The address of ``data.warning`` (mjWarningStat[mjNWARNING]: int lastinfo, number)."""
     return int(data.warning.lastinfo.ctypes.data)
@@ -203,13 +222,45 @@ def _i32_ptr(typingctx, addr):  # type: ignore[no-untyped-def]
     return sig, codegen
 
 
+@intrinsic
+def _memcpy(typingctx, dst, src, nbytes):  # type: ignore[no-untyped-def]
+    """C ``memcpy(dst, src, nbytes)`` on addresses given as integers (LLVM's intrinsic)."""
+    sig = types.void(dst, src, nbytes)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        i8p = ir.IntType(8).as_pointer()
+        cgutils.raw_memcpy(builder, builder.inttoptr(args[0], i8p),
+                           builder.inttoptr(args[1], i8p), args[2], 1)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @_jit
-def _physics(i, models, data, warn_addr, state, warns, nstep, jmp):  # type: ignore[no-untyped-def]
-    """Simulation i's state row and warning counters into the shared MjData, ``nstep``
-    mj_step on its model, and back; 1 on a MuJoCo error (the row keeps the state before the
-    step; the MjData, whose stack the error left unbalanced, is reset)."""
+def load_fields(g, patch):  # type: ignore[no-untyped-def]
+    """Group ``g``'s model values into the shared model (``patch``, :func:`run_steps`'s),
+    unless they are the ones it holds."""
+    _group, loaded, dst, off, size, values = patch
+    if loaded[0] == g:
+        return
+    src = values.ctypes.data + g * values.shape[1]
+    for f in range(dst.shape[0]):
+        _memcpy(dst[f], src + off[f], size[f])
+    loaded[0] = g
+
+
+@_jit
+def _physics(i, models, data, warn_addr, state, warns, nstep, jmp,
+             patch):  # type: ignore[no-untyped-def]
+    """Simulation i's model values (when it runs on the shared model), state row and warning
+    counters into the shared MjModel and MjData, ``nstep`` mj_step on its model, and back; 1
+    on a MuJoCo error (the row keeps the state before the step; the MjData, whose stack the
+    error left unbalanced, is reset)."""
     row = state.ctypes.data + i * state.shape[1] * 8
     m = models[i]
+    g = patch[0][i]
+    if g >= 0:
+        load_fields(g, patch)
     _mj_setState(m, data, row, SPEC)
     w = _i32_ptr(warn_addr)
     for c in range(warns.shape[1]):
@@ -236,7 +287,12 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
     ``phys`` = (mjModel addresses (n,), the shared mjData's address, its warning array's
     (:func:`warning_address`), the state rows (n, mj_stateSize(SPEC)) of which ``plant``'s
     qpos ... xfrc_applied are views, the warning counters (n, NWARN) int32, n_substeps, jump
-    buffer address, message buffer address). ``events`` = (n_steps (n,), nan_k (n,) the step of the
+    buffer address, message buffer address, ``patch``). ``patch`` = (group (n,) int64: the
+    row of ``values`` simulation i's model takes, its mjModel address then the shared
+    model's, or -1 for a model of its own; loaded (1,) int64, the group the shared model
+    holds; dst (F,) intp, off, size (F,) int64: the byte ranges of the shared model that
+    differ between groups and their offsets in a row; values (G, B) uint8), as
+    ``engine.physics_plan`` builds it. ``events`` = (n_steps (n,), nan_k (n,) the step of the
     NaN fault or -1, slip (6, n) as ``Scenario.slip_disturbance``, has_slip_x, has_slip_y,
     slip_dx, slip_dy (n,) [m per step], q_good (n, nq) the last finite qpos). ``stops`` =
     (stop_kind, stop_k, valid (n,), err_dx, err_dy (n,) x_r - x, y_r - y at a bound stop,
@@ -245,7 +301,7 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
     """
     qpos, qvel, a, dof_r = plant[0], plant[1], plant[5], plant[6]
     active = flag_rows[3]
-    models, data, warn_addr, state, warns, nstep, jmp, msg_addr = phys
+    models, data, warn_addr, state, warns, nstep, jmp, msg_addr, patch = phys
     n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good = events
     stop_kind, stop_k, valid, err_dx, err_dy, messages = stops
     has_enc, enc_r, enc_l, half_r, r_over_2l, arrived, nx, ny, nth = sense
@@ -313,7 +369,7 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
                 qpos[i, a] = qpos[i, a] + slip_dx[i]
             if has_slip_y and sd[4, i] <= t and t <= sd[5, i] and sd[3, i] != 0:
                 qpos[i, a + 1] = qpos[i, a + 1] + slip_dy[i]
-            if _physics(i, models, data, warn_addr, state, warns, nstep, jmp):
+            if _physics(i, models, data, warn_addr, state, warns, nstep, jmp, patch):
                 active[i] = False
                 stop_kind[i] = STOP_ERROR
                 stop_k[i] = k
