@@ -128,3 +128,40 @@ def test_mujocos_clock_is_off_in_the_loop_and_back_after() -> None:
     assert slot.value == before
     res = run_batch([scenario.load("circle", ["duration=0.05"])])
     assert res[0].completed and slot.value == before
+
+
+def test_state_rows_move_by_memcpy_exactly_as_mj_set_and_get_state() -> None:
+    """``fused.state_segments`` on the robot's model: non-empty (the fast path is the one the
+    engine takes), and a row copied in and out by its segments is what MuJoCo's own
+    mj_setState / mj_getState put in and read out, on random rows and after steps."""
+    ch = _drawn_chunk(1)
+    plan = physics_plan(ch.models)
+    segs = fused.state_segments(plan.hot, ch.data)
+    size = mujoco.mj_stateSize(plan.hot, fused.SPEC)
+    assert segs.shape[0] >= 7 and int(segs[:, 2].sum()) == size * 8
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        row = rng.standard_normal(size)
+        fused._rows_in(segs, row.ctypes.data)
+        back = np.zeros(size)
+        mujoco.mj_getState(plan.hot, ch.data, back, fused.SPEC)
+        assert np.array_equal(back, row)
+        mujoco.mj_resetData(plan.hot, ch.data)
+        mujoco.mj_setState(plan.hot, ch.data, ch.state[0], fused.SPEC)
+        mujoco.mj_step(plan.hot, ch.data, 3)
+        ours = np.zeros(size)
+        fused._rows_out(segs, ours.ctypes.data)
+        mujoco.mj_getState(plan.hot, ch.data, back, fused.SPEC)
+        assert np.array_equal(ours, back) and ours[0] == ch.data.time > 0
+
+
+def test_a_state_with_an_element_not_stored_as_doubles_keeps_mujocos_copy() -> None:
+    """An equality constraint puts ``eq_active`` (bytes in mjData, doubles in the row) in the
+    state: no segments, and the engine keeps mj_setState / mj_getState."""
+    xml = ("<mujoco><worldbody><body name='a'><freejoint/><geom size='.1'/></body>"
+           "<body name='b' pos='1 0 0'><freejoint/><geom size='.1'/></body></worldbody>"
+           "<equality><weld body1='a' body2='b'/></equality></mujoco>")
+    m = mujoco.MjModel.from_xml_string(xml)
+    assert fused.state_segments(m, mujoco.MjData(m)).shape == (0, 3)
+    plain = mujoco.MjModel.from_xml_string(xml.split("<equality>")[0] + "</mujoco>")
+    assert fused.state_segments(plain, mujoco.MjData(plain)).shape[0] > 0

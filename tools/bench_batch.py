@@ -16,6 +16,9 @@ physics floor (its runs' steps of bare mj_step over 2 cores) measured around it:
 and in CPU time (this process and its workers, read with psutil), which another process's load
 on a shared machine does not inflate (contention for caches still does, a little). Targets
 (issue 11) as ratios to the floor: tune 100 s / 72 s = 1.39x, sweep 180 s / 159 s = 1.13x.
+Each phase also prints its CPU ratio to the stricter floor of mj_step with MuJoCo's timer
+clock off (``fused.timer_off``: the bindings' clock callback is 7-10 % of a bare step, and the
+engine steps without it).
 ``--memory`` runs 10,000 short runs through the engine in chunks and prints the process's
 resident memory every 1,000 runs.
 """
@@ -127,10 +130,17 @@ def _workers_cpu() -> float:
     return total
 
 
-def _mj_cpu(plants: Sequence[Plant] = (), steps: int = 20_000) -> tuple[float, float]:
+def _mj_cpu(plants: Sequence[Plant] = (), steps: int = 20_000,
+            timer: bool = True) -> tuple[float, float]:
     """(wall, CPU) seconds per bare mj_step, measured now, averaged over ``plants`` (the
     runs' own models, e.g. drawn masses and wheel friction: a frictionloss row makes the
-    constraint solver, and so mj_step, dearer) or the nominal plant."""
+    constraint solver, and so mj_step, dearer) or the nominal plant. ``timer=False``: with
+    MuJoCo's timer clock off (``fused.timer_off``, as the engine steps), the stricter floor."""
+    if not timer:
+        from twmr_mj.lockstep import fused
+
+        with fused.timer_off():
+            return _mj_cpu(plants, steps)
     plants = list(plants) or [Plant()]
     per = max(100, steps // len(plants) // 100 * 100)
     wall = cpu = 0.0
@@ -172,17 +182,24 @@ def _phase(label: str, robot_steps: float, workers: int, target: float,
     minute: the wall ratio uses the floor measured around the phase, the CPU ratio counts
     only the work done, which other processes' load does not inflate)."""
     w_before, c_before = _mj_cpu(plants)
+    strict_before = _mj_cpu(plants, timer=False)[1]
     cpu0, kids0, t0 = _cpu(), _workers_cpu(), time.perf_counter()
     kids = fn()
     wall, cpu = time.perf_counter() - t0, _cpu() - cpu0 + kids - kids0
     w_after, c_after = _mj_cpu(plants)
+    strict_after = _mj_cpu(plants, timer=False)[1]
     floor_wall = robot_steps * (w_before + w_after) / 2 / workers
     floor_cpu = robot_steps * (c_before + c_after) / 2
+    strict_cpu = robot_steps * (strict_before + strict_after) / 2
     ratio = cpu / floor_cpu
     print(f"{label}: wall {wall:7.1f} s = {wall / floor_wall:.2f}x its floor {floor_wall:.1f} s; "
           f"CPU {cpu:7.1f} s = {ratio:.2f}x the floor's {floor_cpu:.1f} CPU s (target "
           f"<= {target:.2f}x: {'PASS' if ratio <= target else 'FAIL'}); mj_step "
-          f"{w_before * 1e6:.2f}/{w_after * 1e6:.2f} us wall before/after")
+          f"{w_before * 1e6:.2f}/{w_after * 1e6:.2f} us wall before/after\n"
+          f"  against mj_step with MuJoCo's timer clock off (the engine steps so): "
+          f"{cpu / strict_cpu:.2f}x {strict_cpu:.1f} CPU s ({strict_before * 1e6:.2f}/"
+          f"{strict_after * 1e6:.2f} us before/after, {c_before * 1e6:.2f}/"
+          f"{c_after * 1e6:.2f} us with it)")
     return wall, cpu
 
 

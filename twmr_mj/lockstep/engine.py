@@ -532,7 +532,7 @@ class _Chunk:
         plan = physics_plan(self.models)  # kept alive to the end: its model addresses
         phys = (plan.addresses, self.data._address, fused.warning_address(self.data),
                 self.state, self.warns, scs[0].n_substeps, fused.jump_buffer(),
-                fused.message_buffer(), plan.patch)
+                fused.message_buffer(), plan.patch, fused.state_segments(plan.hot, self.data))
         events = (n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good)
         stop_kind = np.zeros(n, dtype=np.int64)
         stop_k = np.zeros(n, dtype=np.int64)

@@ -58,7 +58,7 @@ from twmr_mj.lockstep import kernels
 
 __all__ = ["NWARN", "SPEC", "STOP_BOUND", "STOP_ERROR", "STOP_FINISHED", "STOP_NONFINITE",
            "errors_caught", "jump_buffer", "load_fields", "message_buffer", "run_steps",
-           "timer_off", "warning_address"]
+           "state_segments", "timer_off", "warning_address"]
 
 LIB = str(Path(mujoco.__file__).parent / f"libmujoco.so.{mujoco.__version__}")
 llvm.load_library_permanently(LIB)  # before any cached kernel that calls into it is loaded
@@ -249,26 +249,101 @@ def load_fields(g, patch):  # type: ignore[no-untyped-def]
     loaded[0] = g
 
 
+_STATE_ARRAYS = {"QPOS": "qpos", "QVEL": "qvel", "ACT": "act", "WARMSTART": "qacc_warmstart",
+                 "CTRL": "ctrl", "QFRC_APPLIED": "qfrc_applied",
+                 "XFRC_APPLIED": "xfrc_applied", "MOCAP_POS": "mocap_pos",
+                 "MOCAP_QUAT": "mocap_quat", "USERDATA": "userdata", "PLUGIN": "plugin_state"}
+"""mjData's float64 array of each mjtState element (``mj_stateElemPtr``'s), by element name."""
+
+
+def state_segments(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """(S, 3) int64: for each non-empty element of the SPEC state, (its address in ``data``,
+    its byte offset in a state row, its bytes), so that a row goes in and out of ``data`` by
+    S memcpy (:func:`_physics`) instead of ``mj_setState``/``mj_getState``, whose per-element
+    size and pointer lookups were 3.5 % of the engine's time (perf, the spiral sweep).
+
+    ``time`` is the double before ``energy`` in mjData (mujoco.h); an element the table
+    does not know, or a copy that does not give exactly what ``mj_getState`` and
+    ``mj_setState`` give on random rows, and the result is empty: the caller then keeps
+    MuJoCo's functions."""
+    empty = np.zeros((0, 3), dtype=np.int64)
+    elements = sorted((int(getattr(mujoco.mjtState, f"mjSTATE_{name}")), name)
+                      for name in [*_STATE_ARRAYS, "TIME", "HISTORY", "EQ_ACTIVE", "PLASTIC"])
+    if sum(bit for bit, _ in elements) != SPEC:
+        return empty  # SPEC has an element this table does not know
+    segs = []
+    at = 0
+    for bit, name in elements:
+        n = mujoco.mj_stateSize(model, bit)
+        if n == 0:
+            continue
+        if name == "TIME":
+            addr = int(data.energy.ctypes.data) - 8
+        elif name in _STATE_ARRAYS:
+            addr = int(getattr(data, _STATE_ARRAYS[name]).ctypes.data)
+        else:
+            return empty  # an element stored other than as mjtNum (eq_active) or unknown
+        segs.append((addr, at * 8, n * 8))
+        at += n
+    size = mujoco.mj_stateSize(model, SPEC)
+    if at != size:
+        return empty
+    out = np.array(segs, dtype=np.int64)
+    rng = np.random.default_rng(0)
+    row, got = rng.standard_normal(size), np.zeros(size)
+    mujoco.mj_setState(model, data, row, SPEC)  # MuJoCo's in, ours out
+    for addr, off, nbytes in segs:
+        ctypes.memmove(got.ctypes.data + off, addr, nbytes)
+    ok = np.array_equal(got, row)
+    row = rng.standard_normal(size)  # ours in, MuJoCo's out
+    for addr, off, nbytes in segs:
+        ctypes.memmove(addr, row.ctypes.data + off, nbytes)
+    mujoco.mj_getState(model, data, got, SPEC)
+    ok = ok and np.array_equal(got, row)
+    mujoco.mj_resetData(model, data)
+    return out if ok else empty
+
+
 @_jit
-def _physics(i, models, data, warn_addr, state, warns, nstep, jmp,
-             patch):  # type: ignore[no-untyped-def]
+def _rows_in(segs, row):  # type: ignore[no-untyped-def]
+    for s in range(segs.shape[0]):
+        _memcpy(segs[s, 0], row + segs[s, 1], segs[s, 2])
+
+
+@_jit
+def _rows_out(segs, row):  # type: ignore[no-untyped-def]
+    for s in range(segs.shape[0]):
+        _memcpy(row + segs[s, 1], segs[s, 0], segs[s, 2])
+
+
+@_jit
+def _physics(i, models, data, warn_addr, state, warns, nstep, jmp, patch,
+             segs):  # type: ignore[no-untyped-def]
     """Simulation i's model values (when it runs on the shared model), state row and warning
     counters into the shared MjModel and MjData, ``nstep`` mj_step on its model, and back; 1
     on a MuJoCo error (the row keeps the state before the step; the MjData, whose stack the
-    error left unbalanced, is reset)."""
+    error left unbalanced, is reset). ``segs``: :func:`state_segments`' (empty: MuJoCo's
+    mj_setState / mj_getState move the row)."""
     row = state.ctypes.data + i * state.shape[1] * 8
     m = models[i]
     g = patch[0][i]
     if g >= 0:
         load_fields(g, patch)
-    _mj_setState(m, data, row, SPEC)
+    direct = segs.shape[0] > 0
+    if direct:
+        _rows_in(segs, row)
+    else:
+        _mj_setState(m, data, row, SPEC)
     w = _i32_ptr(warn_addr)
     for c in range(warns.shape[1]):
         w[c] = warns[i, c]
     if _guarded_step(m, data, nstep, jmp):
         _mj_resetData(m, data)
         return 1
-    _mj_getState(m, data, row, SPEC)
+    if direct:
+        _rows_out(segs, row)
+    else:
+        _mj_getState(m, data, row, SPEC)
     for c in range(warns.shape[1]):
         warns[i, c] = w[c]
     return 0
@@ -285,23 +360,23 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
     without the per-step ``have`` flag, which is ``any_arrived[j]``; ``inner_first`` the
     inner loops' arguments for step 0 (no s_dot yet), ``inner`` for the later steps.
     ``phys`` = (mjModel addresses (n,), the shared mjData's address, its warning array's
-    (:func:`warning_address`), the state rows (n, mj_stateSize(SPEC)) of which ``plant``'s
-    qpos ... xfrc_applied are views, the warning counters (n, NWARN) int32, n_substeps, jump
-    buffer address, message buffer address, ``patch``). ``patch`` = (group (n,) int64: the
-    row of ``values`` simulation i's model takes, its mjModel address then the shared
-    model's, or -1 for a model of its own; loaded (1,) int64, the group the shared model
-    holds; dst (F,) intp, off, size (F,) int64: the byte ranges of the shared model that
-    differ between groups and their offsets in a row; values (G, B) uint8), as
-    ``engine.physics_plan`` builds it. ``events`` = (n_steps (n,), nan_k (n,) the step of the
-    NaN fault or -1, slip (6, n) as ``Scenario.slip_disturbance``, has_slip_x, has_slip_y,
+    (:func:`warning_address`), the state rows (n, mj_stateSize(SPEC)) of which ``plant``'s qpos
+    ... xfrc_applied are views, the warning counters (n, NWARN) int32, n_substeps, jump buffer
+    address, message buffer address, ``patch``, ``segs``). ``patch`` = (group (n,) int64: the
+    row of ``values`` simulation i's model takes, its mjModel address then the shared model's,
+    or -1 for a model of its own; loaded (1,) int64, the group the shared model holds; dst (F,)
+    intp, off, size (F,) int64: the byte ranges of the shared model that differ between groups
+    and their offsets in a row; values (G, B) uint8), as ``shared_model.physics_plan`` builds
+    it; ``segs``, :func:`state_segments`'). ``events`` = (n_steps (n,), nan_k (n,) the step of
+    the NaN fault or -1, slip (6, n) as ``Scenario.slip_disturbance``, has_slip_x, has_slip_y,
     slip_dx, slip_dy (n,) [m per step], q_good (n, nq) the last finite qpos). ``stops`` =
     (stop_kind, stop_k, valid (n,), err_dx, err_dy (n,) x_r - x, y_r - y at a bound stop,
-    messages (n, MSG_LEN) uint8). Returns the step at which it ended: k_to, or the step at
-    which no simulation was left.
+    messages (n, MSG_LEN) uint8). Returns the step at which it ended: k_to, or the step at which
+    no simulation was left.
     """
     qpos, qvel, a, dof_r = plant[0], plant[1], plant[5], plant[6]
     active = flag_rows[3]
-    models, data, warn_addr, state, warns, nstep, jmp, msg_addr, patch = phys
+    models, data, warn_addr, state, warns, nstep, jmp, msg_addr, patch, segs = phys
     n_steps, nan_k, sd, has_slip_x, has_slip_y, slip_dx, slip_dy, q_good = events
     stop_kind, stop_k, valid, err_dx, err_dy, messages = stops
     has_enc, enc_r, enc_l, half_r, r_over_2l, arrived, nx, ny, nth = sense
@@ -369,7 +444,7 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
                 qpos[i, a] = qpos[i, a] + slip_dx[i]
             if has_slip_y and sd[4, i] <= t and t <= sd[5, i] and sd[3, i] != 0:
                 qpos[i, a + 1] = qpos[i, a + 1] + slip_dy[i]
-            if _physics(i, models, data, warn_addr, state, warns, nstep, jmp, patch):
+            if _physics(i, models, data, warn_addr, state, warns, nstep, jmp, patch, segs):
                 active[i] = False
                 stop_kind[i] = STOP_ERROR
                 stop_k[i] = k
