@@ -19,8 +19,9 @@ on a shared machine does not inflate (contention for caches still does, a little
 Each phase also prints its CPU ratio to the stricter floor of mj_step with MuJoCo's timer
 clock off (``fused.timer_off``: the bindings' clock callback is 7-10 % of a bare step, and the
 engine steps without it).
-``--memory`` runs 10,000 short runs through the engine in chunks and prints the process's
-resident memory every 1,000 runs.
+``--shared-model`` times the physics alone, each drawn plant on its own model against the
+engine's one shared model (``twmr_mj.lockstep.shared_model``). ``--memory`` runs 10,000 short
+runs through the engine in chunks and prints the process's resident memory every 1,000 runs.
 """
 
 from __future__ import annotations
@@ -203,6 +204,62 @@ def _phase(label: str, robot_steps: float, workers: int, target: float,
     return wall, cpu
 
 
+def shared_model(n: int = 128, steps: int = 300, repeats: int = 3) -> None:
+    """The engine's physics alone, on n of the spiral sweep's drawn plants, in CPU us per
+    robot-step: ``fused._physics`` round the simulations once per step, each on its own
+    MjModel (the engine before ``lockstep/shared_model.py``) and on the shared one
+    (``physics_plan``: each one's differing bytes copied in), against bare mj_step on the same
+    plants, with MuJoCo's timer clock off throughout (as the engine steps). Min of
+    ``repeats``, the variants alternating."""
+    import numba
+    import numpy as np
+
+    from twmr_mj.lockstep import fused
+    from twmr_mj.lockstep.shared_model import physics_plan
+    from twmr_mj.tuning import sweep
+
+    @numba.njit(nogil=True)
+    def rounds(models, data, warn, state, warns, jmp, patch, segs, steps):  # type: ignore
+        for _ in range(steps):
+            for i in range(models.shape[0]):
+                fused._physics(i, models, data, warn, state, warns, 1, jmp, patch, segs)
+
+    spiral = scenario.load("spiral").as_dict()
+    plants = _drawn_plants(sweep.bases_for(spiral, ["bsmc", "bfsmc"]), n, 0, sample=n)
+    models = [p.model for p in plants]
+    data = mujoco.MjData(models[0])
+    start = np.zeros((n, mujoco.mj_stateSize(models[0], fused.SPEC)))
+    for i, p in enumerate(plants):
+        p.data.ctrl[:] = (6.0, 5.0)
+        mujoco.mj_getState(p.model, p.data, start[i], fused.SPEC)
+    plan = physics_plan(models)
+    segs = fused.state_segments(plan.hot, data)
+    own = (np.array([m._address for m in models], dtype=np.intp),
+           (np.full(n, -1, dtype=np.int64), *plan.patch[1:]), np.zeros((0, 3), dtype=np.int64))
+    shared = (plan.addresses, plan.patch, segs)
+
+    def cpu_of(addresses: np.ndarray, patch: Any, seg: np.ndarray, k: int) -> float:
+        state, warns = start.copy(), np.zeros((n, fused.NWARN), dtype=np.int32)
+        c0 = time.process_time()
+        rounds(addresses, data._address, fused.warning_address(data), state, warns,
+               fused.jump_buffer(), patch, seg, k)
+        return (time.process_time() - c0) / (k * n)
+
+    best: dict[str, float] = {}
+    with fused.errors_caught(), fused.timer_off():
+        cpu_of(*own, 2)
+        cpu_of(*shared, 2)
+        for _ in range(repeats):
+            for name, args in (("own models", own), ("shared model", shared)):
+                best[name] = min(best.get(name, 1.0), cpu_of(*args, steps))
+            best["bare mj_step"] = min(best.get("bare mj_step", 1.0),
+                                       _mj_cpu(plants, steps * n)[1])
+    print(f"\nphysics alone on {n} drawn plants ({steps} steps, min of {repeats}, timer clock "
+          "off), CPU us per robot-step:")
+    for name, v in best.items():
+        print(f"  {name:>13}: {v * 1e6:6.2f} = {v / best['bare mj_step']:.2f}x bare mj_step")
+
+
 def end_to_end(phases: Sequence[str], workers: int = 2) -> None:
     """The 30 x 30 tune and the 1,000-draw sweep on the chosen engines, against the floor."""
     from twmr_mj.tuning import batch, gains, sweep, tune
@@ -265,7 +322,12 @@ def main() -> None:
     ap.add_argument("--phases", nargs="+", default=list(PHASES), choices=PHASES,
                     help="the end-to-end phases to run")
     ap.add_argument("--memory", action="store_true")
+    ap.add_argument("--shared-model", action="store_true",
+                    help="the physics alone: each run on its own model against one shared one")
     args = ap.parse_args()
+    if args.shared_model:
+        shared_model()
+        return
     print(f"load average {os.getloadavg()[0]:.2f}")
     steps = round(args.duration / 0.001)
     mj = _mj_cpu()[1]
