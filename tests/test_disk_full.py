@@ -281,6 +281,33 @@ def test_replay_recover_reads_a_torn_rrd(tmp_path: Path) -> None:
     assert 0 < _rrd_rows(tmp_path / "b.rrd") < _rrd_rows(full)
 
 
+def test_an_rrd_cut_where_rerun_reads_it_whole_is_still_torn(tmp_path: Path) -> None:
+    """rerun reads a file cut at a message's end, or less than a 16-byte message header past
+    it, without an error (as a file without a footer): replay must still call it cut off and
+    want --recover, never replay it as the whole recording (a torn test file landed there in
+    about 1 of 100 cuts at half the size). Every such cut of one message boundary, and a
+    finished file's neighbours: the last byte of its trailer gone, the whole file."""
+    from twmr_mj.recorders import replay
+
+    full = tmp_path / "full.rrd"
+    assert _run(["scenario", "circle", "--duration", "1", "--save", str(full)], tmp_path,
+                50_000_000).returncode == 0
+    data = full.read_bytes()
+    keep, count = rrd_file.whole_messages(io.BytesIO(data[: len(data) // 2]))
+    assert 0 < keep < len(data) // 2 and count > 2
+    cut = tmp_path / "cut.rrd"
+    for n in [*range(keep, keep + 16), len(data) - 1]:
+        cut.write_bytes(data[:n])
+        with pytest.raises(replay.RecordingError, match=r"--recover reads its \d+ whole") as e:
+            replay.open_recording(cut)
+        assert "\n" not in str(e.value) and f"of {n} bytes" in str(e.value), n
+        rep = replay.open_recording(cut, recover=True)
+        assert "recovered from a cut file" in rep.description and rep.chunks, n
+        assert 0 < sum(c.num_rows for c in rep.chunks) <= _rrd_rows(full)
+    whole = replay.open_recording(full)
+    assert whole.description == f"rrd, {_rrd_rows(full)} rows"
+
+
 # ---- a real full disk (tmpfs), where the machine allows a mount -------------------------------
 
 

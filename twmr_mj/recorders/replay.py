@@ -10,7 +10,9 @@
 
 The kind is read from the file's first bytes, not its name (``run.mcap.partial`` works).
 Problems a user can fix end in ``RecordingError``, one line: missing file, not a recording,
-a corrupt file, or a truncated MCAP (the torn file of a killed run) without ``recover``.
+a corrupt file, or a truncated MCAP or .rrd (the torn file of a killed run) without
+``recover``. An .rrd without rerun's footer is torn even where rerun reads it without an error
+(cut at a message's end, or inside the next message's header).
 An MCAP is checked in full before anything is replayed (``read_mcap``): any damaged byte of
 ours is found (chunk CRCs, the data section's and the summary's CRC, the indexes against
 the records), so a damaged file is never replayed half right.
@@ -488,7 +490,6 @@ def open_recording(path: str | Path, *, recover: bool = False) -> Replay:
                 + ((f" (recovered up to the damage: {contents.damaged})" if contents.damaged
                     else " (recovered from a truncated file)") if contents.torn else ""))
         return Replay(p, kind, runs, contents, desc)
-    torn = ""
     try:
         chunks = _read_rrd(p)
     except (RuntimeError, ValueError) as exc:
@@ -499,19 +500,32 @@ def open_recording(path: str | Path, *, recover: bool = False) -> Replay:
             size = f.seek(0, 2)
         if keep == size or count == 0:  # nothing cut off: damaged, not torn
             raise RecordingError(f"{p}: cannot read the .rrd ({_first_line(exc)})") from None
-        if not recover:
-            raise RecordingError(f"{p}: the .rrd is cut off after {keep} of {size} bytes (a "
-                                 "killed run's .partial?); --recover reads its "
-                                 f"{count} whole messages") from None
-        with tempfile.TemporaryDirectory(prefix="twmr-mj-recover-") as tmp, \
-                p.open("rb") as f:
-            cut = Path(tmp) / "whole.rrd"
-            cut.write_bytes(f.read(keep))
-            chunks = _read_rrd(cut)
-        torn = f" (recovered from a cut file: {count} whole messages, {keep} of {size} bytes)"
+        what = f"the .rrd is cut off after {keep} of {size} bytes"
+    else:
+        if rrd_file.is_finished(p):
+            return _rrd_replay(p, chunks, "")
+        # rerun reads a file cut at a message's end, or inside the next one's 16-byte header,
+        # without an error (as a file without a footer): only the missing footer tells
+        with p.open("rb") as f:
+            keep, count = rrd_file.whole_messages(f)
+            size = f.seek(0, 2)
+        what = (f"the .rrd ends after {keep} of {size} bytes without rerun's footer: cut "
+                "off, or written by an older rerun")
+    if not recover:
+        raise RecordingError(f"{p}: {what} (a killed run's .partial?); --recover reads its "
+                             f"{count} whole messages") from None
+    with tempfile.TemporaryDirectory(prefix="twmr-mj-recover-") as tmp, p.open("rb") as f:
+        cut = Path(tmp) / "whole.rrd"
+        cut.write_bytes(f.read(keep))
+        chunks = _read_rrd(cut)
+    torn = f" (recovered from a cut file: {count} whole messages, {keep} of {size} bytes)"
+    return _rrd_replay(p, chunks, torn)
+
+
+def _rrd_replay(p: Path, chunks: list[Any], torn: str) -> Replay:
     paths = {c.entity_path for c in chunks}
     rows = sum(c.num_rows for c in chunks)
-    return Replay(p, kind, _our_runs(paths), None, f"rrd, {rows} rows{torn}", chunks)
+    return Replay(p, "rrd", _our_runs(paths), None, f"rrd, {rows} rows{torn}", chunks)
 
 
 def _read_rrd(p: Path) -> list[Any]:

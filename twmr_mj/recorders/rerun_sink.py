@@ -252,8 +252,8 @@ class RerunSession:
         return RecordingWriteError.with_stuck_threads(stuck,
             f"--save {self.path}: rerun could not write the whole recording "
             f"({why_write_failed(self.partial)}); {self.partial.name} keeps its first {kept} "
-            f"messages, whole (`twmr-mj replay {self.partial}` reads them); {self.path.name} "
-            "is untouched")
+            f"messages, whole (`twmr-mj replay --recover {self.partial}` reads them); "
+            f"{self.path.name} is untouched")
 
     def serve_for(self, seconds: float | None) -> None:
         """Keep serving for ``seconds`` (None: until Ctrl-C or the server exits)."""
