@@ -207,6 +207,13 @@ def test_save_into_a_file_size_limit(tmp_path: Path) -> None:
         assert rrd_file.whole_messages(f) == (part.stat().st_size, kept)
     assert not rrd_file.is_finished(part)
     assert _rrd_rows(part) > 0  # rerun reads it
+    # the command the line names reads it; replay without --recover calls it cut off
+    assert "`twmr-mj replay --recover " in line
+    from twmr_mj.recorders import replay
+
+    with pytest.raises(replay.RecordingError, match="--recover"):
+        replay.open_recording(part)
+    assert replay.open_recording(part, recover=True).chunks
 
 
 def test_a_recording_that_fits_is_unchanged(tmp_path: Path) -> None:
