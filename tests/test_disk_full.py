@@ -349,3 +349,44 @@ def test_record_and_save_onto_a_full_disk(small_disk: Path) -> None:
     assert "the disk is full" in line
     assert not (small_disk / "run.rrd").exists()
     assert _rrd_rows(small_disk / "run.rrd.partial") > 0
+
+
+# ---- closing a session whose file sink has died ------------------------------------------------
+
+
+class _Stream:
+    """A recording stream whose flush times out after its timeout (as rerun's does when its
+    file sink has died) or fails at once (``fail_at_once``: a viewer that went away)."""
+
+    def __init__(self, fail_at_once: bool = False) -> None:
+        self.calls, self.fail_at_once = 0, fail_at_once
+
+    def flush(self, *, timeout_sec: float) -> None:
+        import time
+
+        self.calls += 1
+        if not self.fail_at_once:
+            time.sleep(timeout_sec)
+        raise RuntimeError("flush timed out" if not self.fail_at_once else "disconnected")
+
+
+@pytest.mark.parametrize(("stopped", "fail_at_once", "calls"), [
+    (True, False, (1, 1)),    # the file can take no more: one slice, not the whole wait
+    (False, False, (2, 6)),   # a slow file: slices until the wait is over (1.0 s / 0.2 s)
+    (False, True, (1, 1)),    # not a timeout: given up at once, as before
+])
+def test_close_does_not_wait_out_a_flush_into_a_full_file(
+        stopped: bool, fail_at_once: bool, calls: tuple[int, int], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``RerunSession._flush``: 2 of 8 `--save` runs into a file size limit, side by side, sat
+    out rerun's whole 60 s flush before their error line; the wait now ends when the file can
+    take no more (``write_stopped_by``)."""
+    from twmr_mj.recorders import rerun_sink
+
+    monkeypatch.setattr(rerun_sink, "write_stopped_by",
+                        lambda p: "the disk is full" if stopped else None)
+    session = object.__new__(rerun_sink.RerunSession)
+    session.stream = _Stream(fail_at_once)  # type: ignore[assignment]
+    session.partial = tmp_path / "run.rrd.partial"
+    session._flush(total=1.0, step=0.2)
+    assert calls[0] <= session.stream.calls <= calls[1]  # type: ignore[attr-defined]

@@ -74,6 +74,9 @@ if TYPE_CHECKING:
     from twmr_mj.plant import Plant
     from twmr_mj.scenario import Scenario
 
+FLUSH_WAIT = 60.0
+"""Seconds ``RerunSession.close`` waits for rerun to write out what was logged."""
+
 APP_ID = "twmr-mj"
 TIMELINE = "sim_time"
 DISPLAY_RATE = 50.0
@@ -222,10 +225,7 @@ class RerunSession:
         if self.closed:
             return
         self.closed = True
-        try:
-            self.stream.flush(timeout_sec=60.0)
-        except RuntimeError:  # a viewer that went away (window closed): the file still counts
-            pass
+        self._flush()
         if self.partial is not None and write_stopped_by(self.partial):
             # rerun's file sink has died on a write error (a full disk, the size limit); its
             # disconnect (and rerun's exit-time shutdown) can then wait for that thread for
@@ -246,6 +246,26 @@ class RerunSession:
             self._claim = None
         if complete and torn:
             raise self._write_error(kept, stuck=bool(_STUCK))
+
+    def _flush(self, total: float = FLUSH_WAIT, step: float = 0.5) -> None:
+        """Flush the stream: wait up to ``total`` seconds, in slices of ``step``, for what was
+        logged to reach the file (and a viewer). Between the slices, a file that can take no
+        more (``write_stopped_by``: rerun's file sink has died on a full disk or the file size
+        limit) ends the wait: the flush would otherwise sit out all of ``total`` (seen in 2
+        of 8 such runs side by side, rerun-sdk 0.41)."""
+        end = time.monotonic() + total
+        while True:
+            start = time.monotonic()
+            try:
+                self.stream.flush(timeout_sec=step)
+                return
+            except RuntimeError:
+                if time.monotonic() - start < 0.9 * step:
+                    return  # not a timeout: a viewer that went away; the file still counts
+            if self.partial is not None and write_stopped_by(self.partial):
+                return
+            if time.monotonic() >= end:
+                return
 
     def _write_error(self, kept: int, stuck: bool) -> RecordingWriteError:
         assert self.partial is not None and self.path is not None
