@@ -94,3 +94,50 @@ def test_a_bad_scheduler_is_one_line_before_running(tmp_path: Path) -> None:
     assert out.returncode == 2, out.stderr
     assert out.stderr.strip().count("\n") == 0 and "--scheduler localhost:8786" in out.stderr
     assert not (tmp_path / "rep").exists()
+
+
+class _CountingPool:
+    """A local process pool (the house's) that counts what is submitted to it."""
+
+    def __init__(self) -> None:
+        from twmr_mj.tuning import batch
+
+        self.handle = batch.open_executor(2)
+        self.submitted = 0
+
+    def submit(self, fn, *args):  # type: ignore[no-untyped-def]
+        self.submitted += 1
+        return self.handle.executor.submit(fn, *args)
+
+
+def test_figures_on_the_pool_are_the_figures_made_here(tmp_path: Path) -> None:
+    """write_figures through a process pool (as reproduce does on a local pool) writes the same
+    files, byte for byte, as rendering them one after the other in this process: every figure
+    is a pure function of its traces, and the figure style holds in the workers too."""
+    from twmr_mj import loop
+    from twmr_mj.reproduce import Job
+    from twmr_mj.study import experiments as exps
+
+    results = {}
+    for name, c in (("circle", "bsmc"), ("circle", "bfsmc"), *((n, "bsmc")
+                    for n in reproduce.EKF_CHECK)):
+        e = exps.EXPERIMENTS.get(name)
+        sc = scenario.load(e.scenario if e else name, [*(e.overrides if e else ()),
+                                                       f"controller={c}", "duration=1.5"])
+        results[Job(name, c, "mujoco")] = {"trace": loop.run(sc, trace_every=0.01).trace}
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    figs_here = reproduce.write_figures(results, ["circle"], here)
+    pool = _CountingPool()
+    try:
+        figs_there = reproduce.write_figures(results, ["circle"], there, executor=pool)
+    finally:
+        pool.handle.close()
+    assert pool.submitted == len(reproduce.figure_items(results, ["circle"])) == 3
+    assert figs_here == figs_there == {"circle": ["circle.png", "circle_sliding.png"],
+                                       "chattering": ["chattering.png"], "ekf": ["ekf.png"]}
+    names = sorted(p.name for p in here.iterdir())
+    assert names == sorted(p.name for p in there.iterdir()) and len(names) == 4
+    for n in names:
+        assert (here / n).read_bytes() == (there / n).read_bytes(), n

@@ -104,59 +104,102 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}" if math.isfinite(v) else "-"
 
 
-def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
-                  ) -> dict[str, list[str]]:
+def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path,
+                  executor: Executor | None = None) -> dict[str, list[str]]:
     """Per experiment: the example runs on MuJoCo, BSMC and BFSMC overlaid
     (``run_plots.overview``: x-y with start and end, error on a log axis, v and omega against
     the reference, both wheels' torques and voltages with their limits, windows shaded) and
-    their sliding surfaces; chattering in steady state (figure 5.38); the EKF figure."""
+    their sliding surfaces; chattering in steady state (figure 5.38); the EKF figure.
+
+    Each of these is a :func:`render_figure` of its own runs' traces, so ``executor`` (a
+    process pool on this machine: the files are written where it runs) renders them side by
+    side; without it they are rendered here, one after the other. Returns the file names by
+    figure, in this order either way."""
+    items = figure_items(results, names)
+    if executor is None:
+        done = [render_figure(kind, name, traces, out) for kind, name, traces in items]
+    else:
+        futures = [executor.submit(render_figure, kind, name, traces, out)
+                   for kind, name, traces in items]
+        done = [f.result() for f in futures]
+    return {key: files for key, files in done if files}
+
+
+def figure_items(results: dict[Job, dict[str, Any]], names: Sequence[str]
+                 ) -> list[tuple[str, str, dict[str, Any]]]:
+    """What :func:`write_figures` renders: (kind, name, the traces it draws), kind
+    ``experiment`` (traces by controller), ``chattering`` or ``ekf`` (traces by run)."""
+    items: list[tuple[str, str, dict[str, Any]]] = []
+    for e in names:
+        tr = {c: results[Job(e, c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}
+        if all(tr.values()):
+            items.append(("experiment", e, tr))
+    if "circle" in names:  # figure 5.38: chattering on the circle, 2 s of steady state
+        items.append(("chattering", "circle",
+                      {c: results[Job("circle", c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}))
+    ekf_runs = [*EKF_CHECK, *(["circle_noise_raw"] if Job("circle_noise_raw", "bsmc", "mujoco")
+                              in results else [])]
+    items.append(("ekf", "ekf", {n: results[Job(n, "bsmc", "mujoco")]["trace"] for n in ekf_runs}))
+    return items
+
+
+def render_figure(kind: str, name: str, traces: dict[str, Any], out: Path
+                  ) -> tuple[str, list[str]]:
+    """One item of :func:`figure_items` as PNG(s) in ``out``: (its key in the report, the
+    file names written). A pure function of its arguments, for a worker process."""
     from twmr_mj.study.report import figure_style
 
     with figure_style():
-        return _write_figures(results, names, out)
+        if kind == "experiment":
+            return name, _experiment_figures(name, traces, out)
+        if kind == "chattering":
+            return "chattering", [_chattering_figure(traces, out)]
+        if kind == "ekf":
+            return "ekf", [_ekf_figure(traces, out)]
+    raise ValueError(f"render_figure: unknown kind {kind!r}")
 
 
-def _write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path
-                   ) -> dict[str, list[str]]:
+def _experiment_figures(e: str, tr: dict[str, Any], out: Path) -> list[str]:
     from twmr_mj import plots, run_plots
 
-    figs: dict[str, list[str]] = {}
-    for e in names:
-        tr = {c: results[Job(e, c, "mujoco")]["trace"] for c in ("bsmc", "bfsmc")}
-        if not all(tr.values()):
-            continue
-        ctx = run_plots.context(job_scenario(Job(e, "bsmc", "mujoco")), list(tr),
-                                f"experiment {e}: example run from the scenario's start, "
-                                "MuJoCo")
-        plots.save(run_plots.overview(tr, ctx), out / f"{e}.png")
-        figs[e] = [f"{e}.png"]
-        fig_s = run_plots.sliding(tr, ctx)
-        if fig_s is not None:
-            plots.save(fig_s, out / f"{e}_sliding.png")
-            figs[e].append(f"{e}_sliding.png")
-    if "circle" in names:  # figure 5.38: chattering on the circle, 2 s of steady state
-        fig, axes = plots.subplots(2, 1, figsize=(10, 6.4), sharex=True, layout="constrained")
-        for ax, side, wheel in ((axes[0], "r", "right"), (axes[1], "l", "left")):
-            for c in ("bsmc", "bfsmc"):
-                t, st = results[Job("circle", c, "mujoco")]["trace"], plots.CONTROLLER_STYLE[c]
-                window = (t["t"] >= 20) & (t["t"] <= 22)
-                ax.plot(t["t"][window], t[f"tau_{side}"][window], color=st["color"],
-                        linestyle=st["linestyle"], lw=st["lw"], label=st["label"])
-            ax.set(ylabel=f"tau_{side.upper()} ({wheel} wheel) [N m]")
-        axes[1].set_xlabel("t [s]")
-        fig.suptitle("Chattering: wheel torques in steady state, t = 20-22 s (figure 5.38's "
-                     "comparison)\ncircle, 30 s, EKF pose, voltage plant, seed 0; example runs "
-                     "from the scenario's start (trace sampled every 10 ms)", fontsize=10)
-        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2,
-                   frameon=False)
-        plots.save(fig, out / "chattering.png")
-        figs["chattering"] = ["chattering.png"]
-    ekf_runs = [*EKF_CHECK, *(["circle_noise_raw"] if Job("circle_noise_raw", "bsmc", "mujoco")
-                              in results else [])]
-    fig, ax = plots.subplots(1, len(ekf_runs), figsize=(5.2 * len(ekf_runs), 5.6),
+    ctx = run_plots.context(job_scenario(Job(e, "bsmc", "mujoco")), list(tr),
+                            f"experiment {e}: example run from the scenario's start, MuJoCo")
+    plots.save(run_plots.overview(tr, ctx), out / f"{e}.png")
+    files = [f"{e}.png"]
+    fig_s = run_plots.sliding(tr, ctx)
+    if fig_s is not None:
+        plots.save(fig_s, out / f"{e}_sliding.png")
+        files.append(f"{e}_sliding.png")
+    return files
+
+
+def _chattering_figure(tr: dict[str, Any], out: Path) -> str:
+    from twmr_mj import plots
+
+    fig, axes = plots.subplots(2, 1, figsize=(10, 6.4), sharex=True, layout="constrained")
+    for ax, side, wheel in ((axes[0], "r", "right"), (axes[1], "l", "left")):
+        for c in ("bsmc", "bfsmc"):
+            t, st = tr[c], plots.CONTROLLER_STYLE[c]
+            window = (t["t"] >= 20) & (t["t"] <= 22)
+            ax.plot(t["t"][window], t[f"tau_{side}"][window], color=st["color"],
+                    linestyle=st["linestyle"], lw=st["lw"], label=st["label"])
+        ax.set(ylabel=f"tau_{side.upper()} ({wheel} wheel) [N m]")
+    axes[1].set_xlabel("t [s]")
+    fig.suptitle("Chattering: wheel torques in steady state, t = 20-22 s (figure 5.38's "
+                 "comparison)\ncircle, 30 s, EKF pose, voltage plant, seed 0; example runs "
+                 "from the scenario's start (trace sampled every 10 ms)", fontsize=10)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2,
+               frameon=False)
+    plots.save(fig, out / "chattering.png")
+    return "chattering.png"
+
+
+def _ekf_figure(runs: dict[str, Any], out: Path) -> str:
+    from twmr_mj import plots
+
+    fig, ax = plots.subplots(1, len(runs), figsize=(5.2 * len(runs), 5.6),
                              layout="constrained", squeeze=False)
-    for i, name in enumerate(ekf_runs):
-        t = results[Job(name, "bsmc", "mujoco")]["trace"]
+    for i, (name, t) in enumerate(runs.items()):
         a = ax[0, i]
         a.plot(t["z_x"], t["z_y"], ".", ms=1, color="0.65", label="pose measurement")
         a.plot(t["x"], t["y"], "-", color="k", lw=1.6, label="truth")
@@ -179,8 +222,7 @@ def _write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out
     fig.legend(list(handles.values()), list(handles), loc="outside lower center",
                ncol=len(handles), frameon=False, markerscale=6)
     plots.save(fig, out / "ekf.png")
-    figs["ekf"] = ["ekf.png"]
-    return figs
+    return "ekf.png"
 
 
 def thesis_note(where: str) -> str:
@@ -412,9 +454,12 @@ def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
                                strict=True))
         finally:
             bar.close()
-    out.mkdir(parents=True, exist_ok=True)
+        out.mkdir(parents=True, exist_ok=True)
+        # the figures on the pool's processes when it is this machine's (they write files)
+        figs = write_figures(results, names, out,
+                             executor=handle.executor if handle is pool.handle
+                             and handle.can_renew else None)
     write_report(study, out / "study")
-    figs = write_figures(results, names, out)
     text = report(study, results, figs)
     path = atomic.write_text(out / "report.md", text)
     return path, headline_table(study)
