@@ -248,6 +248,8 @@ def test_reproduce_notes_say_what_each_row_is() -> None:
     assert "no run failed" in reproduce.study_note(85, 85, {})
     assert "not ranked" in reproduce.study_note(0, 85, {"saturated": 85})
     assert "completed" in reproduce.analytic_note("")
+    assert reproduce.analytic_note("", 4.0).startswith("one run of 4 s from the scenario's start")
+    assert reproduce.analytic_note("").startswith("one run from the scenario's start")
     assert "no motor or supply limit" in reproduce.analytic_note("")
     assert "stopped: run stopped at t = 3 s / x" in reproduce.analytic_note(
         "run stopped at t = 3 s | x")

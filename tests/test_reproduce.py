@@ -58,6 +58,10 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
             if ln.startswith(("| thesis (Simulink", "| MuJoCo, study", "| analytic"))]
     assert rows and all(ln.rstrip()[:-1].rsplit("|", 1)[1].strip() for ln in rows)  # a note
     assert (rep / "chattering.png").exists() and (rep / "ekf.png").exists()
+    # --quick: every run 4 s, the example runs too (their rows say so), and said at the top
+    assert "with `duration=4` (`--quick`: a smoke test, not a result)" in text
+    analytic = [ln for ln in text.splitlines() if ln.startswith("| analytic")]
+    assert analytic and all("one run of 4 s from the scenario's start" in ln for ln in analytic)
     assert (rep / "study" / "study.json").is_file() and (rep / "study" / "report.md").is_file()
     new = readme.read_text()
     assert "OLD TABLE" not in new and "| Circle, nominal |" in new and new.endswith("end\n")
@@ -141,3 +145,10 @@ def test_figures_on_the_pool_are_the_figures_made_here(tmp_path: Path) -> None:
     assert names == sorted(p.name for p in there.iterdir()) and len(names) == 4
     for n in names:
         assert (here / n).read_bytes() == (there / n).read_bytes(), n
+
+
+def test_the_chattering_window_is_figure_5_38s_share_of_the_run() -> None:
+    assert reproduce.chattering_window(30.0) == (20.0, 22.0)
+    lo, hi = reproduce.chattering_window(4.0)
+    assert (lo, hi) == pytest.approx((8.0 / 3.0, 8.0 / 3.0 + 4.0 / 15.0))
+    assert reproduce.chattering_window(0.5)[1] <= 0.5

@@ -18,6 +18,7 @@ Files: ``report.md`` and its figures, and the study's own report, JSON and CSV i
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from concurrent.futures import Executor
@@ -37,6 +38,8 @@ KEYS = ("itae", "iae", "ise")
 VERDICT_METRICS = (("iae", "IAE"), ("reach_iae", "reaching IAE"), ("ss_iae", "steady IAE"),
                    ("chattering", "chattering"))
 """The headline's verdict columns: whole-run IAE, reaching phase, steady state, chattering."""
+QUICK_OVERRIDES = ("duration=4",)
+"""``reproduce --quick``'s overrides: 4 s runs, the study's and the example runs."""
 EKF_CHECK = ("circle_noise_ekf", "circle_no_noise_ekf")
 """The example runs of the EKF figure (BSMC on the estimate, with and without pose noise)."""
 
@@ -55,9 +58,10 @@ class Job:
     physics: str
 
 
-def job_scenario(job: Job) -> scenario.Scenario:
+def job_scenario(job: Job, extra: Sequence[str] = ()) -> scenario.Scenario:
     """The scenario of an example run: the experiment's file and overrides, the controller,
-    and on the analytic plant the thesis's setting (ideal torques)."""
+    on the analytic plant the thesis's setting (ideal torques), then ``extra`` (reproduce's
+    own overrides: ``--quick``'s duration)."""
     from twmr_mj.study import experiments as exps
 
     e = exps.EXPERIMENTS[job.experiment] if job.experiment in exps.EXPERIMENTS else None
@@ -65,13 +69,13 @@ def job_scenario(job: Job) -> scenario.Scenario:
     overrides = [*(e.overrides if e is not None else ()), f"controller={job.controller}"]
     if job.physics == "analytic":  # the thesis's setting: ideal torques
         overrides.append(f'plant="{PHYSICS[job.physics][0]}"')
-    return scenario.load(name, overrides)
+    return scenario.load(name, [*overrides, *extra])
 
 
-def run_job(job: Job) -> dict[str, Any]:
-    """One example run from the scenario's own start offset (a pure function of the job):
-    metrics, counts and a 10 ms trace."""
-    sc = job_scenario(job)
+def run_job(job: Job, extra: Sequence[str] = ()) -> dict[str, Any]:
+    """One example run from the scenario's own start offset (a pure function of the job and
+    ``extra``, :func:`job_scenario`'s): metrics, counts and a 10 ms trace."""
+    sc = job_scenario(job, extra)
     try:
         result = loop.run(sc, trace_every=0.01, physics=job.physics)
         stop = ""
@@ -81,7 +85,7 @@ def run_job(job: Job) -> dict[str, Any]:
         assert exc.result is not None
         result, stop = exc.result, str(exc)
     return {"metrics": result.metrics, "counts": result.counts, "trace": result.trace,
-            "stop": stop}
+            "stop": stop, "duration": sc.duration}
 
 
 def experiments() -> list[str]:
@@ -105,7 +109,8 @@ def _fmt(v: float) -> str:
 
 
 def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out: Path,
-                  executor: Executor | None = None) -> dict[str, list[str]]:
+                  executor: Executor | None = None, extra: Sequence[str] = ()
+                  ) -> dict[str, list[str]]:
     """Per experiment: the example runs on MuJoCo, BSMC and BFSMC overlaid
     (``run_plots.overview``: x-y with start and end, error on a log axis, v and omega against
     the reference, both wheels' torques and voltages with their limits, windows shaded) and
@@ -114,12 +119,14 @@ def write_figures(results: dict[Job, dict[str, Any]], names: Sequence[str], out:
     Each of these is a :func:`render_figure` of its own runs' traces, so ``executor`` (a
     process pool on this machine: the files are written where it runs) renders them side by
     side; without it they are rendered here, one after the other. Returns the file names by
-    figure, in this order either way."""
+    figure, in this order either way. ``extra``: the runs' overrides (:func:`job_scenario`).
+    """
     items = figure_items(results, names)
+    extra = tuple(extra)
     if executor is None:
-        done = [render_figure(kind, name, traces, out) for kind, name, traces in items]
+        done = [render_figure(kind, name, traces, out, extra) for kind, name, traces in items]
     else:
-        futures = [executor.submit(render_figure, kind, name, traces, out)
+        futures = [executor.submit(render_figure, kind, name, traces, out, extra)
                    for kind, name, traces in items]
         done = [f.result() for f in futures]
     return {key: files for key, files in done if files}
@@ -143,26 +150,29 @@ def figure_items(results: dict[Job, dict[str, Any]], names: Sequence[str]
     return items
 
 
-def render_figure(kind: str, name: str, traces: dict[str, Any], out: Path
-                  ) -> tuple[str, list[str]]:
+def render_figure(kind: str, name: str, traces: dict[str, Any], out: Path,
+                  extra: Sequence[str] = ()) -> tuple[str, list[str]]:
     """One item of :func:`figure_items` as PNG(s) in ``out``: (its key in the report, the
     file names written). A pure function of its arguments, for a worker process."""
     from twmr_mj.study.report import figure_style
 
     with figure_style():
         if kind == "experiment":
-            return name, _experiment_figures(name, traces, out)
+            return name, _experiment_figures(name, traces, out, extra)
         if kind == "chattering":
-            return "chattering", [_chattering_figure(traces, out)]
+            duration = job_scenario(Job(name, "bsmc", "mujoco"), extra).duration
+            return "chattering", [_chattering_figure(traces, out, duration)]
         if kind == "ekf":
-            return "ekf", [_ekf_figure(traces, out)]
+            duration = job_scenario(Job(EKF_CHECK[0], "bsmc", "mujoco"), extra).duration
+            return "ekf", [_ekf_figure(traces, out, duration)]
     raise ValueError(f"render_figure: unknown kind {kind!r}")
 
 
-def _experiment_figures(e: str, tr: dict[str, Any], out: Path) -> list[str]:
+def _experiment_figures(e: str, tr: dict[str, Any], out: Path, extra: Sequence[str]
+                        ) -> list[str]:
     from twmr_mj import plots, run_plots
 
-    ctx = run_plots.context(job_scenario(Job(e, "bsmc", "mujoco")), list(tr),
+    ctx = run_plots.context(job_scenario(Job(e, "bsmc", "mujoco"), extra), list(tr),
                             f"experiment {e}: example run from the scenario's start, MuJoCo")
     plots.save(run_plots.overview(tr, ctx), out / f"{e}.png")
     files = [f"{e}.png"]
@@ -173,28 +183,37 @@ def _experiment_figures(e: str, tr: dict[str, Any], out: Path) -> list[str]:
     return files
 
 
-def _chattering_figure(tr: dict[str, Any], out: Path) -> str:
+def chattering_window(duration: float) -> tuple[float, float]:
+    """The steady-state window of figure 5.38's comparison [s]: 20-22 s of the 30 s circle,
+    the same share of a shorter run (``--quick``)."""
+    lo = duration * 2.0 / 3.0
+    return lo, min(duration, lo + 2.0 * duration / 30.0)
+
+
+def _chattering_figure(tr: dict[str, Any], out: Path, duration: float) -> str:
     from twmr_mj import plots
 
+    lo, hi = chattering_window(duration)
     fig, axes = plots.subplots(2, 1, figsize=(10, 6.4), sharex=True, layout="constrained")
     for ax, side, wheel in ((axes[0], "r", "right"), (axes[1], "l", "left")):
         for c in ("bsmc", "bfsmc"):
             t, st = tr[c], plots.CONTROLLER_STYLE[c]
-            window = (t["t"] >= 20) & (t["t"] <= 22)
+            window = (t["t"] >= lo) & (t["t"] <= hi)
             ax.plot(t["t"][window], t[f"tau_{side}"][window], color=st["color"],
                     linestyle=st["linestyle"], lw=st["lw"], label=st["label"])
         ax.set(ylabel=f"tau_{side.upper()} ({wheel} wheel) [N m]")
     axes[1].set_xlabel("t [s]")
-    fig.suptitle("Chattering: wheel torques in steady state, t = 20-22 s (figure 5.38's "
-                 "comparison)\ncircle, 30 s, EKF pose, voltage plant, seed 0; example runs "
-                 "from the scenario's start (trace sampled every 10 ms)", fontsize=10)
+    fig.suptitle(f"Chattering: wheel torques in steady state, t = {lo:.3g}-{hi:.3g} s (figure "
+                 f"5.38's comparison)\ncircle, {duration:g} s, EKF pose, voltage plant, seed 0; "
+                 "example runs from the scenario's start (trace sampled every 10 ms)",
+                 fontsize=10)
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2,
                frameon=False)
     plots.save(fig, out / "chattering.png")
     return "chattering.png"
 
 
-def _ekf_figure(runs: dict[str, Any], out: Path) -> str:
+def _ekf_figure(runs: dict[str, Any], out: Path, duration: float) -> str:
     from twmr_mj import plots
 
     fig, ax = plots.subplots(1, len(runs), figsize=(5.2 * len(runs), 5.6),
@@ -217,8 +236,8 @@ def _ekf_figure(runs: dict[str, Any], out: Path) -> str:
     for a in ax[0]:
         for h, lab in zip(*a.get_legend_handles_labels(), strict=True):
             handles.setdefault(lab, h)
-    fig.suptitle("EKF under pose noise (section 5.3, figures 5.29-5.37): circle, 30 s, "
-                 "voltage plant, seed 0", fontsize=10)
+    fig.suptitle("EKF under pose noise (section 5.3, figures 5.29-5.37): circle, "
+                 f"{duration:g} s, voltage plant, seed 0", fontsize=10)
     fig.legend(list(handles.values()), list(handles), loc="outside lower center",
                ncol=len(handles), frameon=False, markerscale=6)
     plots.save(fig, out / "ekf.png")
@@ -247,10 +266,12 @@ def study_note(n_pairs: int, n_draws: int, fails: dict[str, int]) -> str:
     return text
 
 
-def analytic_note(stop: str) -> str:
-    """The note of a thesis-style analytic row: one run, ideal torques, how it ended."""
+def analytic_note(stop: str, duration: float | None = None) -> str:
+    """The note of a thesis-style analytic row: one run (of ``duration`` seconds), ideal
+    torques, how it ended."""
     ended = f"stopped: {stop.replace('|', '/')}" if stop else "completed"
-    return ("one run from the scenario's start; ideal torques, no motor or supply limit "
+    run = f"one run of {duration:g} s" if duration is not None else "one run"
+    return (f"{run} from the scenario's start; ideal torques, no motor or supply limit "
             f"(saturated [s] is 0 by construction); {ended}")
 
 
@@ -345,8 +366,13 @@ def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[
           "behind one shared outer loop on the same draws; the verdicts come from the 95 % "
           "interval of the paired difference BFSMC - BSMC, failures are flagged and never "
           "ranked, and the reaching phase and the steady state are compared apart. The "
-          "thesis's numbers (its Simulink runs: one run, one start) stay beside ours.", "",
-          "## Headline", "", headline_table(study), ""]
+          "thesis's numbers (its Simulink runs: one run, one start) stay beside ours.", ""]
+    if cfg.overrides:
+        md += [f"**Every run here, the study's and the example runs, with "
+               f"{', '.join(f'`{o}`' for o in cfg.overrides)}"
+               + (" (`--quick`: a smoke test, not a result).**"
+                  if tuple(cfg.overrides) == QUICK_OVERRIDES else ".**"), ""]
+    md += ["## Headline", "", headline_table(study), ""]
     for name in cfg.experiments:
         e = exps.EXPERIMENTS[name]
         md += [f"## {e.title}", "", f"Experiment `{name}` (scenario `scenarios/{e.scenario}."
@@ -377,7 +403,7 @@ def report(study: Any, results: dict[Job, dict[str, Any]], figs: dict[str, list[
             if res is None:
                 continue
             m = res["metrics"]
-            note = analytic_note(res["stop"])
+            note = analytic_note(res["stop"], res.get("duration"))
             md.append(f"| {PHYSICS['analytic'][1]}, one run | {c.upper()} | "
                       + " | ".join(_fmt(m.get(k, math.nan)) for k in
                                    ("itae", "iae", "ise", "reach_iae", "ss_iae", "chattering",
@@ -424,7 +450,8 @@ def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
               seed: int = 0, overrides: Sequence[str] = (), engine: str = "auto",
               scheduler: str | None = None, quiet: bool = False) -> tuple[Path, str]:
     """Run the study on the chapter-5 experiments and the example runs; write the figures,
-    ``report.md`` and ``study/``; returns (path of report.md, headline table)."""
+    ``report.md`` and ``study/``; returns (path of report.md, headline table).
+    ``overrides`` go to the study's runs and the example runs alike (``--quick``: 4 s)."""
     from twmr_mj.study import core, runner
     from twmr_mj.study.report import write_report
     from twmr_mj.tuning import batch
@@ -450,15 +477,16 @@ def reproduce(out: Path, workers: int = 2, executor: Executor | None = None, *,
             bar.update(count[0])
 
         try:
-            results = dict(zip(todo, batch.map_runs(handle, run_job, todo, on_result=ran),
-                               strict=True))
+            results = dict(zip(todo, batch.map_runs(
+                handle, functools.partial(run_job, extra=tuple(overrides)), todo,
+                on_result=ran), strict=True))
         finally:
             bar.close()
         out.mkdir(parents=True, exist_ok=True)
         # the figures on the pool's processes when it is this machine's (they write files)
         figs = write_figures(results, names, out,
                              executor=handle.executor if handle is pool.handle
-                             and handle.can_renew else None)
+                             and handle.can_renew else None, extra=overrides)
     write_report(study, out / "study")
     text = report(study, results, figs)
     path = atomic.write_text(out / "report.md", text)

@@ -15,7 +15,7 @@ Run the thesis's chapter 5 on the physics engine: the comparison study on every 
 experiment (both inner loops behind one shared outer loop, on the same draws, verdicts from
 95 % intervals), one example run per experiment and controller on MuJoCo and on the
 thesis-style analytic plant, and a report.md with figures and the thesis's numbers beside
-ours. About 6 minutes on 2 cores (--quick: a smoke test of about a minute)."""
+ours. About 6 minutes on 2 cores (--quick: a smoke test of about 20 s, every run 4 s)."""
 
 
 def add_parser(sub: Any) -> None:
@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     for flag, v in (("--offsets", offsets), ("--seeds", seeds)):
         if v < 2:
             raise UsageError(f"{flag} {v}: expected an integer >= 2")
-    overrides = ["duration=4"] if args.quick else []
+    overrides = list(reproduce.QUICK_OVERRIDES) if args.quick else []
     if not args.out:
         say_default(out, "--out DIR")
     compile_note(args)
