@@ -58,8 +58,9 @@ class Client:
     every channel, collects message data per topic in a thread (every read times out)."""
 
     def __init__(self, port: int, timeout: float = 20.0) -> None:
+        # legacy=True: a connection held by the object, closed by close() (websockets 17)
         self.ws = websockets_sync.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS,
-                                          open_timeout=timeout, close_timeout=2)
+                                          open_timeout=timeout, close_timeout=2, legacy=True)
         self.channels: dict[int, dict[str, Any]] = {}
         self.by_sub: dict[int, str] = {}
         self.messages: dict[str, list[tuple[int, bytes]]] = {}
