@@ -103,7 +103,8 @@ def test_the_range_jacobian_matches_central_differences() -> None:
             hm, _ = arena.expected(tuple(pose - dp), mount, alphas, 12.0)
             _, n_p = arena.cast(*_origin_angles(pose + dp, mount, alphas))
             _, n_m = arena.cast(*_origin_angles(pose - dp, mount, alphas))
-            fd[:, i] = (hp - hm) / (2 * step)
+            with np.errstate(invalid="ignore"):  # inf - inf of a beam that hits nothing
+                fd[:, i] = (hp - hm) / (2 * step)  # (left out by `same` below)
             same &= np.isfinite(hp) & np.isfinite(hm)
             same &= np.all(np.isclose(n_p, n0, atol=1e-3), axis=1)
             same &= np.all(np.isclose(n_m, n0, atol=1e-3), axis=1)

@@ -128,8 +128,8 @@ class ArenaMap:
             rs = r[np.arange(a.size), j]
             take = rs < best
             best = np.where(take, rs, best)
-            hit = o + rs[:, None] * d - self.circ_c[j]
-            with np.errstate(invalid="ignore"):
+            with np.errstate(invalid="ignore"):  # a miss: inf * 0 along an axis, not taken
+                hit = o + rs[:, None] * d - self.circ_c[j]
                 hn = hit / self.circ_r[j][:, None]
             normal[take] = hn[take]
         best = np.where(best <= max_range, best, np.inf)
