@@ -39,7 +39,7 @@ def test_dask_workers_report_progress_inside_a_chunk(engine: str,
     seen: list[float] = []
     with distributed.LocalCluster(host="127.0.0.1", n_workers=1, threads_per_worker=1,
                                   processes=False, protocol="tcp",
-                                  dashboard_address=None) as cluster, \
+                                  dashboard_address="127.0.0.1:0") as cluster, \
             batch.open_executor(scheduler=cluster.scheduler_address) as handle:
         assert isinstance(handle.runs_done, batch.EventCount)
         assert handle.progress_topic and handle.progress_topic.startswith("twmr-mj-progress-")
@@ -89,7 +89,7 @@ def test_dask_events_add_up_to_the_runs_when_the_period_holds_them_all(
     monkeypatch.setattr(batch, "PROGRESS_EVENT_PERIOD", 3600.0)
     with distributed.LocalCluster(host="127.0.0.1", n_workers=1, threads_per_worker=1,
                                   processes=False, protocol="tcp",
-                                  dashboard_address=None) as cluster, \
+                                  dashboard_address="127.0.0.1:0") as cluster, \
             batch.open_executor(scheduler=cluster.scheduler_address) as handle:
         batch.map_outcomes(handle, _tasks(2, 0.5), engine=engine, on_progress=lambda _: None)
         assert _settled(handle.runs_done, 2.0, timeout=5.0) == pytest.approx(2.0)

@@ -87,7 +87,7 @@ def test_batch_engine_on_a_local_dask_cluster() -> None:
     tasks = _tasks()[:4]
     serial = [batch.run_task(t) for t in tasks]
     with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1,
-                                  processes=True, dashboard_address=None) as cluster, \
+                                  processes=True, dashboard_address="127.0.0.1:0") as cluster, \
             batch.open_executor(scheduler=cluster.scheduler_address) as handle:
         _same(batch.map_outcomes(handle, tasks, engine="batch"), serial)
 

@@ -187,7 +187,7 @@ def test_sweep_on_a_local_dask_cluster_equals_the_process_pool(pool: batch.Execu
     bases = sweep.bases_for(short(duration=0.5), ["bsmc", "bfsmc"])
     on_pool = sweep.run_sweep(bases, 5, 42, pool)
     with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1,
-                                  processes=True, dashboard_address=None) as cluster, \
+                                  processes=True, dashboard_address="127.0.0.1:0") as cluster, \
             batch.open_executor(scheduler=cluster.scheduler_address) as dask_handle:
         assert dask_handle.description.startswith("dask tcp://127.0.0.1:")
         on_dask = sweep.run_sweep(bases, 5, 42, dask_handle)

@@ -135,7 +135,7 @@ def _dask_cluster(n_workers: int) -> Any:
                           "distributed.scheduler.worker-saturation": 1.0}):
         return distributed.LocalCluster(host="127.0.0.1", n_workers=n_workers,
                                         threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
+                                        dashboard_address="127.0.0.1:0")
 
 
 @pytest.mark.slow
