@@ -66,7 +66,7 @@ from twmr_mj.lockstep.controllers import (
 )
 from twmr_mj.lockstep.estimator import BatchedEKF
 from twmr_mj.lockstep.metrics import BatchedMetrics
-from twmr_mj.lockstep.shared_model import physics_plan
+from twmr_mj.lockstep.shared_model import STAT_FIELDS, physics_plan
 from twmr_mj.lockstep.streams import StepStreams
 from twmr_mj.loop import traction_limit
 from twmr_mj.params import RobotParams
@@ -350,7 +350,7 @@ class _Chunk:
                     getattr(mi, name)[...] = value
                 if fields:  # mjStatistic too: the solver's tolerance scales by meaninertia
                     own = compiled_model(p, ground=ground).stat
-                    for k in ("meaninertia", "meanmass", "meansize", "extent"):
+                    for k in STAT_FIELDS:
                         setattr(mi.stat, k, getattr(own, k))
                     mi.stat.center[:] = own.center
                 mi.dof_frictionloss[self.dof_r], mi.dof_frictionloss[self.dof_l] = sc.friction

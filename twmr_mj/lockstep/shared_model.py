@@ -24,11 +24,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["PhysicsPlan", "physics_plan"]
+__all__ = ["STAT_FIELDS", "PhysicsPlan", "physics_plan"]
 
 _OPT = tuple(k for k in dir(mujoco.MjOption) if not k.startswith("_"))
 """mjOption's fields, as the bindings name them."""
-_STAT = ("meaninertia", "meanmass", "meansize", "extent")
+STAT_FIELDS = ("meaninertia", "meanmass", "meansize", "extent")
 """mjStatistic's scalars, in its order; ``center[3]`` follows them."""
 _STAT_BYTES = 7 * 8
 _GAP = 16
@@ -62,14 +62,14 @@ def _opt_equal(a: mujoco.MjModel, b: mujoco.MjModel) -> bool:
 
 
 def _stat_bytes(m: mujoco.MjModel) -> np.ndarray:
-    vals = [float(getattr(m.stat, k)) for k in _STAT] + [float(c) for c in m.stat.center]
+    vals = [float(getattr(m.stat, k)) for k in STAT_FIELDS] + [float(c) for c in m.stat.center]
     return np.frombuffer(np.array(vals, dtype=np.float64).tobytes(), dtype=np.uint8)
 
 
 def _stat_address(m: mujoco.MjModel) -> int | None:
     """The address of ``m.stat`` (``center`` follows the four scalars), or None when the
     bindings' layout is not that (then a model that differs in it keeps its own)."""
-    addr = int(m.stat.center.ctypes.data) - len(_STAT) * 8
+    addr = int(m.stat.center.ctypes.data) - len(STAT_FIELDS) * 8
     raw = np.frombuffer(ctypes.string_at(addr, _STAT_BYTES), dtype=np.uint8)
     return addr if np.array_equal(raw, _stat_bytes(m)) else None
 

@@ -495,9 +495,7 @@ def open_recording(path: str | Path, *, recover: bool = False) -> Replay:
     except (RuntimeError, ValueError) as exc:
         if isinstance(exc, RecordingError):
             raise
-        with p.open("rb") as f:
-            keep, count = rrd_file.whole_messages(f)
-            size = f.seek(0, 2)
+        keep, count, size = _whole_prefix(p)
         if keep == size or count == 0:  # nothing cut off: damaged, not torn
             raise RecordingError(f"{p}: cannot read the .rrd ({_first_line(exc)})") from None
         what = f"the .rrd is cut off after {keep} of {size} bytes"
@@ -506,9 +504,7 @@ def open_recording(path: str | Path, *, recover: bool = False) -> Replay:
             return _rrd_replay(p, chunks, "")
         # rerun reads a file cut at a message's end, or inside the next one's 16-byte header,
         # without an error (as a file without a footer): only the missing footer tells
-        with p.open("rb") as f:
-            keep, count = rrd_file.whole_messages(f)
-            size = f.seek(0, 2)
+        keep, count, size = _whole_prefix(p)
         what = (f"the .rrd ends after {keep} of {size} bytes without rerun's footer: cut "
                 "off, or written by an older rerun")
     if not recover:
@@ -520,6 +516,14 @@ def open_recording(path: str | Path, *, recover: bool = False) -> Replay:
         chunks = _read_rrd(cut)
     torn = f" (recovered from a cut file: {count} whole messages, {keep} of {size} bytes)"
     return _rrd_replay(p, chunks, torn)
+
+
+def _whole_prefix(p: Path) -> tuple[int, int, int]:
+    """(bytes, messages) of the .rrd's whole-message prefix (``rrd_file.whole_messages``)
+    and the file's size in bytes."""
+    with p.open("rb") as f:
+        keep, count = rrd_file.whole_messages(f)
+        return keep, count, f.seek(0, 2)
 
 
 def _rrd_replay(p: Path, chunks: list[Any], torn: str) -> Replay:

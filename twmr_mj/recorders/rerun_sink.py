@@ -251,8 +251,8 @@ class RerunSession:
         """Flush the stream: wait up to ``total`` seconds, in slices of ``step``, for what was
         logged to reach the file (and a viewer). Between the slices, a file that can take no
         more (``write_stopped_by``: rerun's file sink has died on a full disk or the file size
-        limit) ends the wait: the flush would otherwise sit out all of ``total`` (seen in 2
-        of 8 such runs side by side, rerun-sdk 0.41)."""
+        limit) ends the wait: the flush would otherwise sit out all of ``total`` (seen in 3
+        of 16 such runs, 8 side by side, rerun-sdk 0.41)."""
         end = time.monotonic() + total
         while True:
             start = time.monotonic()
