@@ -107,20 +107,25 @@ def test_lockstep_writes_the_scalar_loops_ctrl_step_by_step(
         loop.run(sc, recorders=[spy])
         want.append(np.array([c for _, c, _, _ in spy.rows]))
     seen: list[np.ndarray] = []
-    run_steps = fused.run_steps
+    run_steps_for = fused.run_steps_for
 
-    def stepwise(k_from: int, k_to: int, k0: int, dt: float, est: Any, plant: Any,
-                 *rest: Any) -> int:
-        """The compiled loop one step per call, the ctrl rows read after each (before the
-        next step's control writes them)."""
-        for k in range(k_from, k_to):
-            end = run_steps(k, k + 1, k0, dt, est, plant, *rest)
-            seen.append(np.array(plant[2], copy=True))
-            if end <= k:
-                return int(end)
-        return k_to
+    def stepwise_for(args: tuple[Any, ...]) -> Any:
+        run_steps = run_steps_for(args)
 
-    monkeypatch.setattr(fused, "run_steps", stepwise)
+        def stepwise(k_from: int, k_to: int, k0: int, dt: float, est: Any, plant: Any,
+                     *rest: Any) -> int:
+            """The compiled loop one step per call, the ctrl rows read after each (before
+            the next step's control writes them)."""
+            for k in range(k_from, k_to):
+                end = run_steps(k, k + 1, k0, dt, est, plant, *rest)
+                seen.append(np.array(plant[2], copy=True))
+                if end <= k:
+                    return int(end)
+            return k_to
+
+        return stepwise
+
+    monkeypatch.setattr(fused, "run_steps_for", stepwise_for)
     results = run_batch(scs)
     assert all(r.completed for r in results)
     got = np.array(seen)  # (steps, nsim, nu)

@@ -6,9 +6,10 @@ import math
 from typing import Any
 
 import pytest
+from numba import types
 
 from twmr_mj import loop, scenario
-from twmr_mj.lockstep import BatchInputError, run_batch, run_tasks
+from twmr_mj.lockstep import BatchInputError, fused, run_batch, run_tasks
 from twmr_mj.params import RobotParams
 from twmr_mj.tuning.batch import RunTask, run_task
 
@@ -89,6 +90,20 @@ def test_a_chunk_of_one_run_equals_the_scalar_loop(controller: str) -> None:
     (got,) = run_batch([sc], nsim=1)
     want = loop.run(sc)
     assert got.metrics == want.metrics
+
+
+def test_a_chunk_of_one_and_a_chunk_of_many_run_one_compiled_loop() -> None:
+    """The state views are contiguous for one simulation and strided for more, the
+    disturbance rows a transpose: numba compiled the loop once per layout (about 30 s of CPU
+    more in every process with a cold cache). Both chunks now run the same machine code."""
+    scs = [scenario.load("square", ["duration=0.05", "disturbances.torque.step=0.1",
+                                    f"controller={c}"]) for c in CONTROLLERS]
+    run_batch(scs[:1], nsim=1)
+    run_batch(scs, nsim=len(scs))
+    assert len(fused.run_steps.overloads) == 1, fused.run_steps.signatures
+    (sig,) = fused.run_steps.signatures
+    plant = sig[fused.PLANT_ARG]
+    assert all(t.layout == "A" for t in plant if isinstance(t, types.Array))
 
 
 def test_small_chunks_give_the_same_numbers() -> None:

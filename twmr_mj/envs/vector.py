@@ -157,9 +157,14 @@ class TrackingVectorEnv(VectorEnv):  # type: ignore[type-arg]
         col = engine._col
         v_max_r = col([sc.faults["voltage_limit_right"] or nominal.supply_voltage for sc in scs])
         v_max_l = col([sc.faults["voltage_limit_left"] or nominal.supply_voltage for sc in scs])
-        td = np.array([sc.torque_disturbance for sc in scs], dtype=np.float64).T
-        fd = np.array([sc.force_disturbance for sc in scs], dtype=np.float64).T
-        sd = np.array([sc.slip_disturbance for sc in scs], dtype=np.float64).T
+        # (k, n) rows C-contiguous, as the engine's: a transpose is 'F' for n > 1, and the
+        # kernels would be compiled for it as well as for the engine's layout
+        td = np.ascontiguousarray(np.array([sc.torque_disturbance for sc in scs],
+                                           dtype=np.float64).T)
+        fd = np.ascontiguousarray(np.array([sc.force_disturbance for sc in scs],
+                                           dtype=np.float64).T)
+        sd = np.ascontiguousarray(np.array([sc.slip_disturbance for sc in scs],
+                                           dtype=np.float64).T)
         self._slip = (sd, bool(np.any(sd[0] != 0)), bool(np.any(sd[3] != 0)), sd[0] * dt,
                       sd[3] * dt)
         max_err = col([sc.max_error for sc in scs])

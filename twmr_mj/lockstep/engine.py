@@ -454,12 +454,16 @@ class _Chunk:
         torque_mode = self.torque_mode
         all_torque, any_torque = bool(torque_mode.all()), bool(torque_mode.any())
         # ---- disturbances
-        td = np.array([sc.torque_disturbance for sc in scs], dtype=np.float64).T
+        # (k, n) rows, C-contiguous whatever n (a transpose is 'F' for n > 1 and 'C' for
+        # n = 1: two layouts would compile the loop twice, see fused.run_steps_for)
+        td = np.ascontiguousarray(np.array([sc.torque_disturbance for sc in scs],
+                                           dtype=np.float64).T)
         has_td = bool(np.any(td[0] != 0) or np.any(td[2] != 0))
-        fd = np.array([sc.force_disturbance for sc in scs], dtype=np.float64).T
+        fd = np.ascontiguousarray(np.array([sc.force_disturbance for sc in scs],
+                                           dtype=np.float64).T)
         has_force = bool(np.any(fd[0] != 0) or np.any(fd[3] != 0))
-        sd = np.array([getattr(sc, "slip_disturbance", (0.0,) * 6) for sc in scs],
-                      dtype=np.float64).T
+        sd = np.ascontiguousarray(np.array([getattr(sc, "slip_disturbance", (0.0,) * 6)
+                                            for sc in scs], dtype=np.float64).T)
         has_slip_x, has_slip_y = bool(np.any(sd[0] != 0)), bool(np.any(sd[3] != 0))
         slip_dx, slip_dy = sd[0] * dt, sd[3] * dt
         # ---- limits and bookkeeping
@@ -562,6 +566,7 @@ class _Chunk:
                     text = bytes(messages[i]).split(b"\0", 1)[0].decode(errors="replace")
                     reason[i] = f"MuJoCo error: {text}"
 
+        run_steps: Any = None
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"), \
                 fused.errors_caught(), fused.timer_off():
             for k0 in range(0, k_end, BLOCK):
@@ -575,10 +580,12 @@ class _Chunk:
                     smp = ref_of[key].sample_array(np.arange(k0, kk) * dt)
                     ref_buf[:, :kk - k0, lo:hi] = smp.T[:, :, None]
                 any_arrived = np.array(streams.any_arrived, dtype=bool)
-                k = fused.run_steps(k0, k0 + rows, k0, dt, est_code, plant_args, sense,
-                                    any_arrived, scratch_rows, flag_rows, ekf_args, outer._K,
-                                    ref_buf, slices, inner_first, inner_later, act, rows_buf,
-                                    bad, phys, events, stops)
+                args = (k0, k0 + rows, k0, dt, est_code, plant_args, sense, any_arrived,
+                        scratch_rows, flag_rows, ekf_args, outer._K, ref_buf, slices,
+                        inner_first, inner_later, act, rows_buf, bad, phys, events, stops)
+                if run_steps is None:  # one layout of the state views whatever n
+                    run_steps = fused.run_steps_for(args)
+                k = run_steps(*args)
                 record_stops()
                 if k < k0 + rows:  # no simulation left
                     finish_block(k0, rows)

@@ -57,7 +57,8 @@ from numba.extending import intrinsic
 from twmr_mj.lockstep import kernels
 
 __all__ = ["NWARN", "SPEC", "STOP_BOUND", "STOP_ERROR", "STOP_FINISHED", "STOP_NONFINITE",
-           "errors_caught", "jump_buffer", "load_fields", "message_buffer", "run_steps",
+           "compiled_for", "errors_caught", "jump_buffer", "load_fields", "message_buffer",
+           "run_steps", "run_steps_for",
            "state_segments", "timer_off", "warning_address"]
 
 LIB = str(Path(mujoco.__file__).parent / f"libmujoco.so.{mujoco.__version__}")
@@ -453,3 +454,37 @@ def run_steps(k_from, k_to, k0, dt, est, plant, sense, any_arrived, scratch_rows
                 for c in range(messages.shape[1]):
                     messages[i, c] = src[c]
     return k_to
+
+
+PLANT_ARG = 5
+"""The index of ``plant`` in :func:`run_steps`' arguments."""
+
+
+def _any_layout(ty: types.Type) -> types.Type:
+    """``ty`` with its arrays typed ``'A'`` (any strides), tuples element by element."""
+    if isinstance(ty, types.Array):
+        return ty.copy(layout="A")
+    if isinstance(ty, types.BaseTuple):
+        return types.Tuple([_any_layout(t) for t in ty])  # type: ignore[attr-defined]
+    return ty
+
+
+def compiled_for(kernel: Any, args: tuple[Any, ...], plant_arg: int) -> Any:
+    """``kernel`` (a numba dispatcher) compiled, or loaded from the cache, for ``args`` with
+    the state views in ``args[plant_arg]`` typed ``'A'`` whatever their strides; call the
+    result with ``args``.
+
+    Why: the views of qpos ... xfrc_applied in the (n, state) rows are strided for n > 1 and
+    contiguous for n = 1, and numba compiles a function once per argument layout: a chunk of
+    one simulation (a timestep group of one, a sweep's last chunk) compiled the whole loop a
+    second time, about 15 s of CPU more in every process with a cold cache (measured
+    2026-12-22: 27.8 s for n = 1, then 14.2 s for n = 2; now 30 s, then 0). An ``'A'`` array
+    is indexed through its strides, so a contiguous one passes as it is."""
+    sig = [numba.typeof(a) for a in args]
+    sig[plant_arg] = _any_layout(sig[plant_arg])
+    return kernel.compile(tuple(sig))
+
+
+def run_steps_for(args: tuple[Any, ...]) -> Any:
+    """:func:`run_steps` for ``args`` (:func:`compiled_for`: one layout of the state views)."""
+    return compiled_for(run_steps, args, PLANT_ARG)
