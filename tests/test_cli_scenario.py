@@ -1,7 +1,10 @@
-"""The ``twmr-mj`` commands scenario, compare and list, run as a subprocess.
+"""The ``twmr-mj`` commands scenario, compare and list: what they print, write and exit with.
 
-Every run is short (a few simulated seconds). The subprocess runs in a scratch folder with
-absolute paths, so the tests do not depend on the working directory.
+Every run is short (a few simulated seconds), in a scratch folder with absolute paths, so the
+tests do not depend on the working directory. The commands run in this process
+(``cli_runner.run_cli``: the output captured at the file descriptors, the exit code
+``sys.exit(main())``'s); the spiral JSON run is a child ``python -m twmr_mj.cli``, the
+entry point as a user starts it.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from cli_runner import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ("circle", "infinity", "spiral", "square", "stair")
@@ -26,6 +30,12 @@ THESIS_CIRCLE = {"bsmc": (1.2815e-2, 1.19165e-2, 1.396e-4),
 
 
 def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """The command in this process (``cli_runner``)."""
+    return run_cli(args, cwd=cwd)
+
+
+def cli_process(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """The command as a child process, the way a user starts it."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
     env["MPLBACKEND"] = "Agg"
@@ -66,7 +76,7 @@ def scratch(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def spiral_json(scratch: Path) -> subprocess.CompletedProcess[str]:
-    return cli("scenario", "spiral", "--duration", "3", "--json", cwd=scratch)
+    return cli_process("scenario", "spiral", "--duration", "3", "--json", cwd=scratch)
 
 
 @pytest.fixture(scope="module")

@@ -11,25 +11,21 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_runner import run_cli
 from mcap.reader import make_reader
 
 from twmr_mj import scenario
 from twmr_mj.recorders.batch_runs import RecordRunsError, RunRecorder, parse_indices
 from twmr_mj.tuning import batch, sweep
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "twmr_mj.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600, check=False)
+    """The command in this process (``cli_runner``), its pool's processes its children."""
+    return run_cli(args, cwd=cwd)
 
 
 def result_of(path: Path) -> tuple[dict[str, float], int]:

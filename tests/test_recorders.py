@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from cli_runner import run_cli
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from mcap.reader import NonSeekingReader, make_reader
@@ -55,8 +56,16 @@ def short(duration: float = 2.0, **over: Any) -> scenario.Scenario:
     return scenario.load("spiral", sets)
 
 
-def cli(*args: str, cwd: Path, env: dict[str, str] | None = None,
-        timeout: float = 120) -> subprocess.CompletedProcess[str]:
+def cli(*args: str, cwd: Path, env: dict[str, str] | None = None
+        ) -> subprocess.CompletedProcess[str]:
+    """The command in this process (``cli_runner``: output at the file descriptors, the exit
+    code ``sys.exit(main())``'s)."""
+    return run_cli(args, cwd=cwd, env=env)
+
+
+def cli_process(*args: str, cwd: Path, env: dict[str, str] | None = None,
+                timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    """The command as a child process (a server it starts ends with it)."""
     e = dict(os.environ if env is None else env)
     e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH", "")) if p)
     return subprocess.run([sys.executable, "-m", "twmr_mj.cli", *args], cwd=cwd, env=e,
@@ -408,8 +417,8 @@ def test_serve_binds_loopback_and_stops(tmp_path: Path) -> None:
 
 
 def test_cli_serve_prints_the_url_and_exits_when_asked(tmp_path: Path) -> None:
-    proc = cli("scenario", "spiral", "--duration", "0.5", "--serve", "--serve-wait", "0",
-               "--web-port", "0", "--grpc-port", "0", "--json", cwd=tmp_path)
+    proc = cli_process("scenario", "spiral", "--duration", "0.5", "--serve", "--serve-wait",
+                       "0", "--web-port", "0", "--grpc-port", "0", "--json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "serving the web viewer at http://127.0.0.1:" in proc.stderr
     json.loads(proc.stdout)

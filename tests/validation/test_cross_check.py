@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
+import cli_runner
 import pytest
 
 from twmr_mj import validation
+from twmr_mj.params import RobotParams
 
 
 @pytest.fixture(scope="module")
@@ -48,14 +49,30 @@ def test_simplified_model_is_measurably_worse(validation_suite: Any) -> None:
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "twmr_mj.cli", *args], capture_output=True,
-                          text=True, timeout=300, check=False)
+    """``twmr-mj validate ...`` in this process (tests/cli_runner.py)."""
+    return cli_runner.run_cli(args, cwd=Path.cwd())
 
 
-def test_cli_json_and_plots(tmp_path: Path) -> None:
+def test_cli_json_and_plots(tmp_path: Path, precise: validation.Report,
+                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """``validate --json --plot``: the suite's report as JSON and its six figures. The suite
+    the command runs is ``run_suite`` with its defaults, which ``precise`` has already run in
+    this process: the command gets that report (its arguments checked to be the defaults)."""
+    real = validation.run_suite
+    calls = []
+
+    def suite(params: Any = None, **kw: Any) -> validation.Report:
+        calls.append(kw)
+        if (params, kw) == (RobotParams(), {"model": "precise", "seed": 0, "timestep": None}):
+            return precise
+        return real(params, **kw)
+
+    monkeypatch.setattr(validation, "run_suite", suite)
     out = run_cli("validate", "--json", "--plot", str(tmp_path / "plots"))
     assert out.returncode == 0, out.stderr
+    assert len(calls) == 1
     doc = json.loads(out.stdout)
+    assert doc == json.loads(json.dumps(precise.as_dict()))
     assert doc["passed"] is True
     assert {"name", "value", "bound", "pass"} <= set(doc["checks"][0])
     pngs = sorted((tmp_path / "plots").glob("*.png"))
