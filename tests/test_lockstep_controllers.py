@@ -181,3 +181,28 @@ def test_empty_adaptive_loops_need_dt() -> None:
     assert BatchedABSMC([], DT).n == 0 and BatchedABFSMC([], DT).n == 0
     with pytest.raises(ValueError, match="dt"):
         BatchedABSMC([])
+
+
+def test_the_classes_call_the_stages_with_an_int64_start(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The classes' kernels (``kernels.bsmc_torque`` ...) call each inner loop's stage for
+    elements 0..n with an int64 start, as the engine's ``control_torque`` does: a literal 0
+    compiled every stage a second time (Literal[int](0), 0.5-1.8 s each with a cold cache).
+    ``bsmc_torque`` is compiled afresh here (not loaded: a cached caller does not type its
+    callees), so the stage is typed for the arguments it gets now."""
+    import numba
+    from numba.core import types
+
+    from twmr_mj.lockstep import kernels
+
+    fresh = numba.njit(error_model="numpy")(kernels.bsmc_torque.py_func)
+    monkeypatch.setattr(kernels, "bsmc_torque", fresh)
+    before = set(kernels._bsmc.overloads)
+    rng = _rng(2)
+    g = rng.uniform(0.05, 20, (5, N))
+    _drive(BatchedBSMC(*g, DT), [BSMC(*col, DT) for col in g.T.tolist()], rng)
+    sigs = set(kernels._bsmc.overloads) - before or set(kernels._bsmc.overloads)
+    assert sigs
+    for sig in sigs:
+        assert not any(isinstance(t, types.Literal) for t in sig), sig
+        assert sig[2] == types.int64, sig

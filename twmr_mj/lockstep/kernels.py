@@ -442,18 +442,20 @@ def _abfsmc(has_prev, prm, lo, hi, v_c, w_c, v_c_dot, w_c_dot, v, w, tau_r, tau_
 def absmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ignore[no-untyped-def]
     """ABSMC over all of the controller's elements."""
     n = v_c.shape[0]
+    lo = n - n  # an int64: a literal 0 would compile the stage once more (Literal[int])
     active, bad = _all(n)
     st = prm[0]
-    _absmc(has_prev, prm, 0, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active, bad)
+    _absmc(has_prev, prm, lo, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active, bad)
 
 
 @_jit
 def abfsmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ignore[no-untyped-def]
     """ABFSMC over all of the controller's elements."""
     n = v_c.shape[0]
+    lo = n - n  # an int64: a literal 0 would compile the stage once more (Literal[int])
     active, bad = _all(n)
     st = prm[0]
-    _abfsmc(has_prev, prm, 0, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active,
+    _abfsmc(has_prev, prm, lo, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active,
             bad)
 
 
@@ -461,27 +463,30 @@ def abfsmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ign
 def bsmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ignore[no-untyped-def]
     """BSMC over all of the controller's elements (torques into its state's tau_r, tau_l)."""
     n = v_c.shape[0]
+    lo = n - n  # an int64: a literal 0 would compile the stage once more (Literal[int])
     active, bad = _all(n)
     st = prm[0]
-    _bsmc(has_prev, prm, 0, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active, bad)
+    _bsmc(has_prev, prm, lo, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active, bad)
 
 
 @_jit
 def bfsmc_torque(has_prev, prm, v_c, w_c, v_c_dot, w_c_dot, v, w):  # type: ignore[no-untyped-def]
     """BFSMC over all of the controller's elements."""
     n = v_c.shape[0]
+    lo = n - n  # an int64: a literal 0 would compile the stage once more (Literal[int])
     active, bad = _all(n)
     st = prm[0]
-    _bfsmc(has_prev, prm, 0, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active, bad)
+    _bfsmc(has_prev, prm, lo, n, v_c, w_c, v_c_dot, w_c_dot, v, w, st[14], st[15], active, bad)
 
 
 @_jit
 def pi_torque(prm, v_c, w_c, v, w):  # type: ignore[no-untyped-def]
     """PI over all of the controller's elements."""
     n = v_c.shape[0]
+    lo = n - n  # an int64: a literal 0 would compile the stage once more (Literal[int])
     active, bad = _all(n)
     st = prm[0]
-    _pi(prm, 0, n, v_c, w_c, v, w, st[8], st[9], active, bad)
+    _pi(prm, lo, n, v_c, w_c, v, w, st[8], st[9], active, bad)
 
 
 @_jit
