@@ -7,17 +7,19 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 from process_groups import group_gone, kill_group, live_members
 
 # A child that forks a grandchild which exits at once (never reaped by the child: a zombie
-# until the child dies and init reaps it), says so, and sleeps.
+# until the child dies and init reaps it), waits for that exit without reaping it (WNOWAIT),
+# says so, and sleeps.
 CHILD = r"""
 import os, sys, time
-if os.fork() == 0:
+pid = os.fork()
+if pid == 0:
     os._exit(0)
+os.waitid(os.P_PID, pid, os.WEXITED | os.WNOWAIT)
 print("forked", flush=True)
 time.sleep(60)
 """
@@ -32,11 +34,10 @@ def test_zombies_are_gone_and_a_running_member_is_not() -> None:
         assert live_members(proc.pid) == [proc.pid]  # the grandchild is a zombie already
         assert not group_gone(proc.pid, 0.3)  # the child runs
         proc.send_signal(signal.SIGKILL)
-        t0 = time.monotonic()
-        # the child is now a zombie too (this process, its parent, has not reaped it), and
-        # the grandchild an orphan zombie: both have exited
+        # the child is now a zombie too (this process, its parent, reaps it only below), and
+        # the grandchild an orphan zombie: both have exited (counted as running, the group
+        # would stay until the timeout)
         assert group_gone(proc.pid, 5.0)
-        assert time.monotonic() - t0 < 1.0
         assert proc.poll() == -signal.SIGKILL  # reaped only now
     finally:
         kill_group(proc.pid)
