@@ -94,8 +94,8 @@ def test_a_chunk_of_one_run_equals_the_scalar_loop(controller: str) -> None:
 
 def test_a_chunk_of_one_and_a_chunk_of_many_run_one_compiled_loop() -> None:
     """The state views are contiguous for one simulation and strided for more, the
-    disturbance rows a transpose: numba compiled the loop once per layout (about 30 s of CPU
-    more in every process with a cold cache). Both chunks now run the same machine code."""
+    disturbance rows a transpose: numba compiled the loop once per layout (14 s of CPU more
+    in every process with a cold cache). Both chunks now run the same machine code."""
     scs = [scenario.load("square", ["duration=0.05", "disturbances.torque.step=0.1",
                                     f"controller={c}"]) for c in CONTROLLERS]
     run_batch(scs[:1], nsim=1)

@@ -62,7 +62,7 @@ def compile_note(args: argparse.Namespace) -> None:
             or getattr(args, "engine", "auto") == "pool" or kernels_cached()):
         return
     print("twmr-mj: note: first batch run on this install: the batch engine compiles its "
-          "kernels before the first run (about 35 s on an idle machine, once; later runs "
+          "kernels before the first run (about 30 s on an idle machine, once; later runs "
           "load them)", file=sys.stderr)
 
 

@@ -18,7 +18,7 @@ of the classes against the scalar controllers test the engine's formulas too.
 
 Compiled once per machine: ``cache=True`` keeps the machine code beside this file in
 ``__pycache__`` (or in numba's user cache folder where that is read-only); the first batch run
-after an install or an edit compiles for about 35 s (2026-12-22), later processes load it in
+after an install or an edit compiles for about 30 s (2026-12-22), later processes load it in
 about 1 s.
 
 Bit-exactness with the scalar loop (``loop.run``, Python floats and ``math``):
