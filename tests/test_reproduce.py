@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_runner import run_cli
 
 from twmr_mj import reproduce, scenario
 
@@ -72,9 +73,7 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
     assert all(v.split(" (")[0] in ("BFSMC better", "BSMC better", "no difference",
                                     "both fail", "too few pairs") or "fails" in v
                for v in verdicts)
-    again = subprocess.run([sys.executable, "-m", "twmr_mj.cli", "reproduce", "--out",
-                            str(tmp_path / "rep")], capture_output=True, text=True, timeout=60,
-                           check=False)
+    again = run_cli(["reproduce", "--out", str(tmp_path / "rep")], cwd=tmp_path)  # in-process
     assert again.returncode == 2 and "--force" in again.stderr
     assert len(again.stderr.strip().splitlines()) == 1
 
@@ -82,9 +81,8 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
 def test_readme_without_markers_is_refused(tmp_path: Path) -> None:
     readme = tmp_path / "README.md"
     readme.write_text("no markers\n")
-    out = subprocess.run([sys.executable, "-m", "twmr_mj.cli", "reproduce", "--out",
-                          str(tmp_path / "rep"), "--readme", str(readme)],
-                         capture_output=True, text=True, timeout=60, check=False)
+    out = run_cli(["reproduce", "--out", str(tmp_path / "rep"), "--readme", str(readme)],
+                  cwd=tmp_path)
     assert out.returncode == 2 and "marker" in out.stderr
     assert not (tmp_path / "rep").exists()
 
@@ -92,9 +90,8 @@ def test_readme_without_markers_is_refused(tmp_path: Path) -> None:
 def test_a_bad_scheduler_is_one_line_before_running(tmp_path: Path) -> None:
     """reproduce runs on the house's executor (a process pool, or Dask with --scheduler, as
     tune, sweep and study); a malformed address is refused before anything runs."""
-    out = subprocess.run([sys.executable, "-m", "twmr_mj.cli", "reproduce", "--out",
-                          str(tmp_path / "rep"), "--scheduler", "localhost:8786"],
-                         capture_output=True, text=True, timeout=60, check=False)
+    out = run_cli(["reproduce", "--out", str(tmp_path / "rep"), "--scheduler",
+                   "localhost:8786"], cwd=tmp_path)
     assert out.returncode == 2, out.stderr
     assert out.stderr.strip().count("\n") == 0 and "--scheduler localhost:8786" in out.stderr
     assert not (tmp_path / "rep").exists()
