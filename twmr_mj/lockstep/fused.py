@@ -40,6 +40,8 @@ import contextlib
 import ctypes
 import functools
 import math
+import os
+import tempfile
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -56,10 +58,10 @@ from numba.extending import intrinsic
 
 from twmr_mj.lockstep import kernels
 
-__all__ = ["NWARN", "SPEC", "STOP_BOUND", "STOP_ERROR", "STOP_FINISHED", "STOP_NONFINITE",
-           "compiled_for", "errors_caught", "jump_buffer", "load_fields", "message_buffer",
-           "run_steps", "run_steps_for",
-           "state_segments", "timer_off", "warning_address"]
+__all__ = ["COMPILE_LOCK", "NWARN", "SPEC", "STOP_BOUND", "STOP_ERROR", "STOP_FINISHED",
+           "STOP_NONFINITE", "compile_lock", "compiled_for", "errors_caught", "jump_buffer",
+           "load_fields", "message_buffer", "run_steps", "run_steps_for", "state_segments",
+           "timer_off", "warning_address"]
 
 LIB = str(Path(mujoco.__file__).parent / f"libmujoco.so.{mujoco.__version__}")
 llvm.load_library_permanently(LIB)  # before any cached kernel that calls into it is loaded
@@ -469,10 +471,43 @@ def _any_layout(ty: types.Type) -> types.Type:
     return ty
 
 
+COMPILE_LOCK = "twmr_mj-compile.lock"
+"""The lock file in the kernels' cache folder (:func:`compile_lock`)."""
+
+
+@contextlib.contextmanager
+def compile_lock(kernel: Any) -> Iterator[None]:
+    """Hold the machine's lock on compiling ``kernel`` (an advisory ``flock`` on
+    :data:`COMPILE_LOCK` in numba's cache folder of the kernel): processes that start a batch
+    together on a cold cache (a pool's workers, a Dask cluster's, pytest-xdist's) compile it
+    one at a time, and the next one loads what the first wrote (about 1 s) instead of
+    compiling it again (about 30 s of CPU). Without ``fcntl`` or a writable folder there is
+    no lock."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    folder = Path(getattr(getattr(kernel, "_cache", None), "_cache_path", None)
+                  or tempfile.gettempdir())
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder / COMPILE_LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:  # a folder this user cannot write: compile without the lock
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # and with it the lock
+
+
 def compiled_for(kernel: Any, args: tuple[Any, ...], plant_arg: int) -> Any:
     """``kernel`` (a numba dispatcher) compiled, or loaded from the cache, for ``args`` with
     the state views in ``args[plant_arg]`` typed ``'A'`` whatever their strides; call the
-    result with ``args``.
+    result with arguments of the types of ``args`` only (it is the compiled entry point: it
+    does not check them). A compile holds :func:`compile_lock`.
 
     Why: the views of qpos ... xfrc_applied in the (n, state) rows are strided for n > 1 and
     contiguous for n = 1, and numba compiles a function once per argument layout: a chunk of
@@ -482,7 +517,11 @@ def compiled_for(kernel: Any, args: tuple[Any, ...], plant_arg: int) -> Any:
     is indexed through its strides, so a contiguous one passes as it is."""
     sig = [numba.typeof(a) for a in args]
     sig[plant_arg] = _any_layout(sig[plant_arg])
-    return kernel.compile(tuple(sig))
+    done = kernel.overloads.get(tuple(sig))
+    if done is not None:
+        return done.entry_point
+    with compile_lock(kernel):
+        return kernel.compile(tuple(sig))
 
 
 def run_steps_for(args: tuple[Any, ...]) -> Any:
