@@ -117,3 +117,75 @@ def test_pool_workers_share_their_progress_with_the_main_process(engine: str) ->
         batch.map_outcomes(handle, tasks, engine=engine, on_progress=seen.append)
         assert handle.runs_done.value - start == pytest.approx(2.0)
     assert all(0.0 <= v <= 2.0 for v in seen)
+
+
+def _hold_the_count_and_die(_: object) -> None:
+    """A pool task: take the pool's progress count's lock, then die with it held (as a worker
+    SIGKILLed inside ``_add_runs`` does)."""
+    import os
+    import signal
+
+    from twmr_mj.tuning import batch
+
+    batch._RUNS_DONE.get_lock().acquire()
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+@pytest.mark.timeout(120)  # before the fix the next runs waited for the lock for good
+def test_a_worker_killed_holding_the_count_stops_no_later_run() -> None:
+    """A worker that dies holding the count's lock leaves it held. The renewed pool gets a
+    fresh count that goes on from the old one's value, and the poller reads without the lock:
+    the later runs finish and the progress reaches their number."""
+    import concurrent.futures as cf
+
+    from twmr_mj import scenario
+    from twmr_mj.tuning import batch
+
+    tasks = [batch.RunTask(scenario.load("circle", [f"seed={k}", "duration=0.3",
+                                                    'controller="bsmc"']).as_dict(), None, k)
+             for k in range(2)]
+    seen: list[float] = []
+    with batch.open_executor(1) as handle:
+        old = handle.runs_done
+        batch.map_outcomes(handle, tasks[:1], engine="pool")
+        before = batch.count_value(old)
+        assert before == pytest.approx(1.0)
+        with pytest.raises(cf.process.BrokenProcessPool):
+            handle.executor.submit(_hold_the_count_and_die, None).result(timeout=60)
+        assert not old.get_lock().acquire(block=False)  # held by the dead worker, for good
+        assert batch.count_value(old) == before  # read without the lock
+        handle.renew()
+        assert handle.runs_done is not old and batch.count_value(handle.runs_done) == before
+        outs = batch.map_outcomes(handle, tasks, engine="pool", on_progress=seen.append)
+        assert all(o.completed for o in outs)
+        assert batch.count_value(handle.runs_done) == pytest.approx(before + 2.0)
+    assert all(0.0 <= v <= 2.0 for v in seen)
+
+
+def test_adding_work_never_waits_for_the_lock(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the count's lock held elsewhere, ``_add_runs`` returns at once and keeps the work;
+    the next call that gets the lock adds all of it."""
+    import multiprocessing
+    import threading
+
+    from twmr_mj.tuning import batch
+
+    count = multiprocessing.get_context("forkserver").Value("d", 0.0)
+    monkeypatch.setattr(batch, "_RUNS_DONE", count)
+    monkeypatch.setattr(batch, "_UNADDED", [0.0])
+    held, release = threading.Event(), threading.Event()
+
+    def hold() -> None:
+        with count.get_lock():
+            held.set()
+            release.wait(10)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    held.wait(10)
+    batch._add_runs(1.0)  # returns: the lock is another thread's
+    assert batch.count_value(count) == 0.0 and batch._UNADDED == [1.0]
+    release.set()
+    t.join()
+    batch._add_runs(0.5)
+    assert batch.count_value(count) == 1.5 and batch._UNADDED == [0.0]

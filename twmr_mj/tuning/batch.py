@@ -223,12 +223,39 @@ _RUNS_DONE: Any = None
 a progress bar between the results of whole chunks; None elsewhere (Dask, this process)."""
 
 
+_UNADDED = [0.0]
+"""Runs' worth of work this worker has not yet put into :data:`_RUNS_DONE` (its lock was
+held when it tried)."""
+
+
 def _add_runs(runs: float) -> None:
-    """Add ``runs`` runs' worth of work to the pool's shared count (:data:`_RUNS_DONE`)."""
+    """Add ``runs`` runs' worth of work to the pool's shared count (:data:`_RUNS_DONE`).
+
+    Never waits for the count's lock: a worker SIGKILLed while it held the lock leaves it held
+    for good, and a wait here stopped every later run of the pool (the worker killed mid-tune
+    test hung CI once, 2026-12-22). The work is kept and added at the next call that gets the
+    lock; the count is only the progress bar's, and a renewed pool gets a fresh one
+    (:meth:`ExecutorHandle.renew`)."""
     counter = _RUNS_DONE
-    if counter is not None:
-        with counter.get_lock():
-            counter.value += runs
+    if counter is None:
+        return
+    _UNADDED[0] += runs
+    lock = counter.get_lock()
+    if lock.acquire(block=False):
+        try:
+            raw = counter.get_obj()
+            raw.value += _UNADDED[0]
+            _UNADDED[0] = 0.0
+        finally:
+            lock.release()
+
+
+def count_value(counter: Any) -> float:
+    """The value of a handle's ``runs_done`` without taking its lock (a process pool's
+    ``multiprocessing.Value``: a killed worker may hold the lock; an aligned double is read
+    whole), or an :class:`EventCount`'s."""
+    raw = getattr(counter, "get_obj", None)
+    return float(raw().value if raw is not None else counter.value)
 
 
 def _run_progress(adder: Callable[[float], None] | None) -> Callable[[float], None] | None:
@@ -407,12 +434,13 @@ def map_outcomes(handle: ExecutorHandle | cf.Executor, tasks: Sequence[RunTask],
                              max_chunk=max_chunk)
     import threading
 
-    start = float(counter.value)
+    start = count_value(counter)
     stop = threading.Event()
 
-    def poll() -> None:
+    def poll() -> None:  # the handle's count now (a renewed pool has a new one)
         while not stop.wait(PROGRESS_POLL):
-            on_progress(min(float(len(tasks)), float(counter.value) - start))
+            now = count_value(handle.runs_done)  # type: ignore[union-attr]
+            on_progress(min(float(len(tasks)), now - start))
 
     watcher = threading.Thread(target=poll, name="twmr-mj-progress", daemon=True)
     watcher.start()
@@ -588,6 +616,7 @@ def _worker_init(main_pid: int | None = None, runs_done: Any = None) -> None:
 
     global _RUNS_DONE
     _RUNS_DONE = runs_done
+    _UNADDED[0] = 0.0
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if main_pid is None:
         return
@@ -619,7 +648,8 @@ class ExecutorHandle:
     workers: int
     description: str
     _client: Any = None
-    _respawn: Callable[[], cf.Executor] | None = None
+    _respawn: Callable[[Any], tuple[cf.Executor, Any]] | None = None
+    """A process pool's: a fresh pool and its count, given the old count."""
     runs_done: Any = None
     """The workers' count of runs' worth of work done (a process pool's shared
     ``multiprocessing.Value``; on Dask an :class:`EventCount` fed by the workers' events):
@@ -640,7 +670,8 @@ class ExecutorHandle:
         if self._respawn is None:
             raise BatchError(f"{self.description}: cannot be renewed")
         self.executor.shutdown(wait=True, cancel_futures=True)
-        self.executor = self._respawn()
+        # a new count too: a worker killed while it held the old one's lock holds it for good
+        self.executor, self.runs_done = self._respawn(self.runs_done)
         return self.executor
 
     def close(self, cancel: bool = False) -> None:
@@ -743,13 +774,14 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["twmr_mj.loop", "twmr_mj.tuning.batch", "twmr_mj.lockstep"])
 
-    runs_done = ctx.Value("d", 0.0)
-
-    def make() -> cf.Executor:
+    def make(old: Any = None) -> tuple[cf.Executor, Any]:
+        """A pool and its shared count, which goes on from ``old``'s value."""
+        runs_done = ctx.Value("d", 0.0 if old is None else count_value(old))
         return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init,
-                                      initargs=(os.getpid(), runs_done))
+                                      initargs=(os.getpid(), runs_done)), runs_done
 
-    return ExecutorHandle(make(), n, f"process pool ({n} worker{'s' if n > 1 else ''})",
+    executor, runs_done = make()
+    return ExecutorHandle(executor, n, f"process pool ({n} worker{'s' if n > 1 else ''})",
                           _respawn=make, runs_done=runs_done)
 
 
