@@ -162,11 +162,13 @@ def test_a_worker_killed_holding_the_count_stops_no_later_run() -> None:
     assert all(0.0 <= v <= 2.0 for v in seen)
 
 
-def test_adding_work_never_waits_for_the_lock(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With the count's lock held elsewhere, ``_add_runs`` returns at once and keeps the work;
-    the next call that gets the lock adds all of it."""
+def test_adding_work_waits_for_the_lock_a_moment_only(monkeypatch: pytest.MonkeyPatch
+                                                      ) -> None:
+    """With the count's lock held elsewhere, ``_add_runs`` returns after ``ADD_WAIT`` and
+    keeps the work; the next call that gets the lock adds all of it."""
     import multiprocessing
     import threading
+    import time
 
     from twmr_mj.tuning import batch
 
@@ -183,7 +185,9 @@ def test_adding_work_never_waits_for_the_lock(monkeypatch: pytest.MonkeyPatch) -
     t = threading.Thread(target=hold)
     t.start()
     held.wait(10)
+    t0 = time.monotonic()
     batch._add_runs(1.0)  # returns: the lock is another thread's
+    assert time.monotonic() - t0 < 5.0  # (the holder lets go after 10 s)
     assert batch.count_value(count) == 0.0 and batch._UNADDED == [1.0]
     release.set()
     t.join()

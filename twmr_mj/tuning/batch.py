@@ -227,21 +227,27 @@ _UNADDED = [0.0]
 """Runs' worth of work this worker has not yet put into :data:`_RUNS_DONE` (its lock was
 held when it tried)."""
 
+ADD_WAIT = 0.05
+"""Seconds ``_add_runs`` waits for the count's lock: a live worker holds it for microseconds,
+a dead one for good."""
+
 
 def _add_runs(runs: float) -> None:
     """Add ``runs`` runs' worth of work to the pool's shared count (:data:`_RUNS_DONE`).
 
-    Never waits for the count's lock: a worker SIGKILLed while it held the lock leaves it held
-    for good, and a wait here stopped every later run of the pool (the worker killed mid-tune
-    test hung CI once, 2026-12-22). The work is kept and added at the next call that gets the
-    lock; the count is only the progress bar's, and a renewed pool gets a fresh one
-    (:meth:`ExecutorHandle.renew`)."""
+    Waits at most :data:`ADD_WAIT` for the count's lock: a worker SIGKILLed while it held the
+    lock leaves it held for good, and a wait without a bound stopped every later run of the
+    pool (the worker killed mid-tune test hung CI once, 2026-12-22). Work not added is kept
+    and added at the next call that gets the lock; the count is only the progress bar's, and
+    a renewed pool gets a fresh one (:meth:`ExecutorHandle.renew`). The bounded wait, not a
+    single try, so that a worker's last addition is not left behind while another worker
+    holds the lock for a moment."""
     counter = _RUNS_DONE
     if counter is None:
         return
     _UNADDED[0] += runs
     lock = counter.get_lock()
-    if lock.acquire(block=False):
+    if lock.acquire(timeout=ADD_WAIT):
         try:
             raw = counter.get_obj()
             raw.value += _UNADDED[0]
